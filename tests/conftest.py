@@ -1,0 +1,42 @@
+"""Shared fixtures: the compiled model loaded once per session, a seeded generator."""
+
+import numpy as np
+import pytest
+
+from deltactl import Delta, Params
+
+
+@pytest.fixture(scope="session")
+def params():
+    return Params.paper()
+
+
+@pytest.fixture(scope="session")
+def robot(params):
+    """The paper's robot, compiled model loaded once."""
+    return Delta(params)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+def random_reachable(robot, rng, n, box=((-0.45, 0.45), (-0.45, 0.45), (0.5, 0.9)), max_cond=200.0):
+    """``n`` reachable, well-conditioned joint configurations (N, 3), drawn via IK of a box."""
+    out = []
+    while sum(len(o) for o in out) < n:
+        x = np.column_stack([rng.uniform(*b, 4 * n) for b in box])
+        th = robot.library["ik"].map(len(x))(x.T, robot.params.as_vector())
+        th = np.asarray(th).T
+        ok = np.all(np.isfinite(th), axis=1)
+        th = th[ok]
+        cond = np.linalg.cond(robot.jacobian(th))
+        out.append(th[cond < max_cond])
+    return np.concatenate(out)[:n]
+
+
+@pytest.fixture(scope="session")
+def reachable():
+    """The ``random_reachable(robot, rng, n)`` helper, for tests that need configurations."""
+    return random_reachable
