@@ -6,8 +6,10 @@
 array([0.29207..., 0.29207..., 0.29207...])
 """
 
-from .params import Params
-from .robot import Delta
-
 __version__ = "0.1.0"
-__all__ = ["Delta", "Params", "__version__"]
+
+from .params import Params  # noqa: E402
+from .robot import Delta  # noqa: E402
+from .simulation import SimulationDiverged, SimulationResult, simulate  # noqa: E402
+
+__all__ = ["Delta", "Params", "simulate", "SimulationResult", "SimulationDiverged", "__version__"]

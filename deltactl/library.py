@@ -126,7 +126,7 @@ class Library:
         if not c_file.is_file():
             raise GeneratedCodeError(f"generated model missing: no {c_file}; run `make derive`")
         self.path = build_shared_library(c_file)
-        self._functions = {}
+        self._functions, self._maps = {}, {}
         try:
             for fname in functions:
                 self._functions[fname] = ca.external(fname, str(self.path))
@@ -152,6 +152,15 @@ class Library:
                     raise GeneratedCodeError(
                         f"compiled function {fname} disagrees with its manifest check values "
                         f"(library {self.path}); run `make derive` and rebuild")
+
+    def mapped(self, name, n):
+        """``self[name].map(n)``, cached (building a map costs more than a small call)."""
+        key = (name, n)
+        if key not in self._maps:
+            if len(self._maps) > 256:
+                self._maps.clear()
+            self._maps[key] = self._functions[name] if n == 1 else self._functions[name].map(n)
+        return self._maps[key]
 
     def __getitem__(self, name):
         return self._functions[name]

@@ -1,7 +1,5 @@
 """``Delta``: the compiled Delta robot model, for one state or a batch of states."""
 
-import functools
-
 import numpy as np
 
 from .library import load_library
@@ -55,10 +53,6 @@ class Delta:
     def __repr__(self):
         return f"Delta({self.params!r})"
 
-    @functools.lru_cache(maxsize=64)
-    def _mapped(self, name, n):
-        return self.library[name].map(n)
-
     def _eval(self, name, *args, names):
         states = [_as_states(nm, a) for nm, a in zip(names, args)]
         n = states[0][0].shape[0]
@@ -67,7 +61,7 @@ class Delta:
             if arr.shape[0] != n or b != batch:
                 raise ValueError(f"{nm} has shape {arr.shape if b else (3,)}, "
                                  f"which does not match {names[0]}'s")
-        f = self.library[name] if n == 1 else self._mapped(name, n)
+        f = self.library.mapped(name, n)
         outs = f(*[a.T for a, _ in states], self._p)
         outs = outs if isinstance(outs, (tuple, list)) else [outs]
         res = []

@@ -47,6 +47,7 @@ def _check_inputs(f):
     vals = {
         "theta": theta, "dtheta": dtheta, "ddtheta": np.array([1.0, -0.5, 2.0]),
         "u": np.array([1.0, -2.0, 0.5]), "x": np.array([0.1, 0.2, 0.7]),
+        "dx": np.array([0.5, -0.2, 0.1]), "ddx": np.array([-1.0, 2.0, 0.3]),
         "p": p, "p_hat": p * np.where([n in ("m1", "m2", "mP", "I1", "I2") for n in PARAM_NAMES], 1.3, 1.0),
         "h": 1e-4, "X": np.concatenate([theta, dtheta, 0.1 * np.arange(9)]),
     }

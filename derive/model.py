@@ -37,6 +37,7 @@ FUNCTION_DOCS = {
     "inverse_dynamics": "joint torques u (N m) of eq. (2)",
     "energy": "kinetic and potential energy T, V (J)",
     "singularity_measures": "[min_i |u_i . a_i|, |det A|] in [0, 1]; 0 at a serial / parallel singularity",
+    "joint_reference": "theta_d = ik(x), J^-1 dx, J^-1 (ddx - Jdot dtheta_d) and singularity_measures",
     "full_coordinates": "redundant coordinates q = [theta, psi, x] on the loop-closure manifold",
     "full_velocity": "dq = R dtheta",
     "full_mass_matrix": "12 x 12 mass matrix M(q) of eq. (1)",
@@ -300,6 +301,14 @@ def solve_sym3(M, b):
     return ca.mtimes(adj, b) / det
 
 
+def solve3(A, b):
+    """Solve ``A y = b`` for a general 3 x 3 ``A`` by Cramer's rule (columns as cross products)."""
+    a0, a1, a2 = A[:, 0], A[:, 1], A[:, 2]
+    det = ca.dot(a0, ca.cross(a1, a2))
+    return ca.vertcat(ca.dot(b, ca.cross(a1, a2)), ca.dot(a0, ca.cross(b, a2)),
+                      ca.dot(a0, ca.cross(a1, b))) / det
+
+
 def lean_function(name, inputs, outputs, in_names, out_names):
     """A CasADi Function with common subexpressions eliminated."""
     outs = ca.cse(ca.vertcat(*[ca.vec(o) for o in outputs]))
@@ -325,6 +334,14 @@ def build_functions():
     phi = B.constraint(q)
     Phi = ca.jacobian(phi, q)
 
+    # Joint reference of a platform trajectory sample (issue: trajectory -> theta_d).
+    dx, ddx = ca.SX.sym("dx", 3), ca.SX.sym("ddx", 3)
+    th_d = B.ik(x)
+    J_d = ReducedModel(th_d, ca.SX.zeros(3), p).J
+    dth_d = solve3(J_d, dx)
+    m_d = ReducedModel(th_d, dth_d, p)
+    ddth_d = solve3(m_d.J, ddx - ca.mtimes(m_d.Jdot, dth_d))
+
     F = lean_function
     funcs = [
         F("fk", [theta, p], [m.x], ["theta", "p"], ["x"]),
@@ -343,6 +360,8 @@ def build_functions():
         F("energy", [theta, dtheta, p], [ca.dot(dtheta, ca.mtimes(m.M, dtheta)) / 2, m.V],
           ["theta", "dtheta", "p"], ["T", "V"]),
         F("singularity_measures", [theta, p], [B.singularity_measures(m.q)], ["theta", "p"], ["sing"]),
+        F("joint_reference", [x, dx, ddx, p], [th_d, dth_d, ddth_d, B.singularity_measures(m_d.q)],
+          ["x", "dx", "ddx", "p"], ["theta", "dtheta", "ddtheta", "sing"]),
         F("full_coordinates", [theta, p], [m.q], ["theta", "p"], ["q"]),
         F("full_velocity", [theta, dtheta, p], [m.dq], ["theta", "dtheta", "p"], ["dq"]),
         F("full_mass_matrix", [q, p], [m._M(q, p)], ["q", "p"], ["M"]),

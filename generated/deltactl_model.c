@@ -42,6 +42,8 @@
  *       kinetic and potential energy T, V (J)
  *   singularity_measures(theta[3x1], p[11x1]) -> sing[2x1]
  *       [min_i |u_i . a_i|, |det A|] in [0, 1]; 0 at a serial / parallel singularity
+ *   joint_reference(x[3x1], dx[3x1], ddx[3x1], p[11x1]) -> theta[3x1], dtheta[3x1], ddtheta[3x1], sing[2x1]
+ *       theta_d = ik(x), J^-1 dx, J^-1 (ddx - Jdot dtheta_d) and singularity_measures
  *   full_coordinates(theta[3x1], p[11x1]) -> q[12x1]
  *       redundant coordinates q = [theta, psi, x] on the loop-closure manifold
  *   full_velocity(theta[3x1], dtheta[3x1], p[11x1]) -> dq[12x1]
@@ -128,6 +130,7 @@ extern "C" {
 #define casadi_f25 CASADI_PREFIX(f25)
 #define casadi_f26 CASADI_PREFIX(f26)
 #define casadi_f27 CASADI_PREFIX(f27)
+#define casadi_f28 CASADI_PREFIX(f28)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
@@ -10234,8 +10237,910 @@ CASADI_SYMBOL_EXPORT int singularity_measures_work_bytes(casadi_int *sz_arg, cas
   return 0;
 }
 
-/* full_coordinates:(theta[3],p[11])->(q[12]) */
+/* joint_reference:(x[3],dx[3],ddx[3],p[11])->(theta[3],dtheta[3],ddtheta[3],sing[2]) */
 static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73, a74, a75, a76, a77, a78, a79, a80, a81, a82, a83;
+  casadi_real a84, a85;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=arg[0]? arg[0][0] : 0;
+  a02=arg[3]? arg[3][3] : 0;
+  a03=arg[3]? arg[3][2] : 0;
+  a04=(a02-a03);
+  a05=(a01+a04);
+  a06=atan2(a00,a05);
+  a07=casadi_sign(a00);
+  a05=casadi_sq(a05);
+  a08=arg[0]? arg[0][1] : 0;
+  a09=casadi_sq(a08);
+  a09=(a05+a09);
+  a10=casadi_sq(a00);
+  a09=(a09+a10);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=casadi_sq(a11);
+  a09=(a09+a12);
+  a13=arg[3]? arg[3][1] : 0;
+  a14=casadi_sq(a13);
+  a09=(a09-a14);
+  a15=(2.*a11);
+  a09=(a09/a15);
+  a05=(a05+a10);
+  a05=sqrt(a05);
+  a09=(a09/a05);
+  a09=acos(a09);
+  a09=(a07*a09);
+  a06=(a06-a09);
+  if (res[0]!=0) res[0][0]=a06;
+  a09=-5.0000000000000000e-01;
+  a05=(a09*a04);
+  a01=(a01+a05);
+  a05=(a09*a01);
+  a16=8.6602540378443860e-01;
+  a17=(a16*a04);
+  a17=(a08+a17);
+  a18=(a16*a17);
+  a18=(a05+a18);
+  a19=atan2(a00,a18);
+  a01=casadi_sq(a01);
+  a17=casadi_sq(a17);
+  a17=(a01+a17);
+  a17=(a17+a10);
+  a17=(a17+a12);
+  a17=(a17-a14);
+  a17=(a17/a15);
+  a18=casadi_sq(a18);
+  a18=(a18+a10);
+  a18=sqrt(a18);
+  a17=(a17/a18);
+  a17=acos(a17);
+  a17=(a07*a17);
+  a19=(a19-a17);
+  if (res[0]!=0) res[0][1]=a19;
+  a17=-8.6602540378443860e-01;
+  a04=(a17*a04);
+  a08=(a08+a04);
+  a04=(a17*a08);
+  a05=(a05+a04);
+  a00=atan2(a00,a05);
+  a08=casadi_sq(a08);
+  a01=(a01+a08);
+  a01=(a01+a10);
+  a01=(a01+a12);
+  a01=(a01-a14);
+  a01=(a01/a15);
+  a05=casadi_sq(a05);
+  a05=(a05+a10);
+  a05=sqrt(a05);
+  a01=(a01/a05);
+  a01=acos(a01);
+  a07=(a07*a01);
+  a00=(a00-a07);
+  if (res[0]!=0) res[0][2]=a00;
+  a07=arg[1]? arg[1][0] : 0;
+  a01=(a03-a02);
+  a05=cos(a06);
+  a10=(a11*a05);
+  a15=(a01+a10);
+  a12=(a09*a01);
+  a08=cos(a19);
+  a04=(a09*a08);
+  a04=(a11*a04);
+  a18=(a12+a04);
+  a18=(a18-a15);
+  a20=casadi_sq(a18);
+  a21=(a16*a01);
+  a22=(a16*a08);
+  a22=(a11*a22);
+  a21=(a21+a22);
+  a23=casadi_sq(a21);
+  a20=(a20+a23);
+  a19=sin(a19);
+  a23=(a11*a19);
+  a06=sin(a06);
+  a24=(a11*a06);
+  a25=(a23-a24);
+  a26=casadi_sq(a25);
+  a20=(a20+a26);
+  a01=(a17*a01);
+  a26=cos(a00);
+  a27=(a17*a26);
+  a27=(a11*a27);
+  a01=(a01+a27);
+  a28=(a20*a01);
+  a29=(a09*a26);
+  a29=(a11*a29);
+  a12=(a12+a29);
+  a12=(a12-a15);
+  a30=casadi_sq(a12);
+  a31=casadi_sq(a01);
+  a30=(a30+a31);
+  a00=sin(a00);
+  a31=(a11*a00);
+  a32=(a31-a24);
+  a33=casadi_sq(a32);
+  a30=(a30+a33);
+  a33=(a30*a21);
+  a28=(a28-a33);
+  a33=(a18*a01);
+  a34=(a21*a12);
+  a33=(a33-a34);
+  a34=(a28*a33);
+  a35=(a20*a32);
+  a36=(a30*a25);
+  a35=(a35-a36);
+  a36=(a25*a12);
+  a37=(a18*a32);
+  a36=(a36-a37);
+  a37=(a35*a36);
+  a34=(a34-a37);
+  a21=(a21*a32);
+  a25=(a25*a01);
+  a21=(a21-a25);
+  a25=casadi_sq(a21);
+  a01=casadi_sq(a36);
+  a25=(a25+a01);
+  a01=casadi_sq(a33);
+  a25=(a25+a01);
+  a01=(2.*a25);
+  a34=(a34/a01);
+  a15=(a15+a34);
+  a32=casadi_sign(a33);
+  a34=casadi_sq(a34);
+  a35=(a35*a21);
+  a20=(a20*a12);
+  a30=(a30*a18);
+  a20=(a20-a30);
+  a30=(a20*a33);
+  a35=(a35-a30);
+  a35=(a35/a01);
+  a30=casadi_sq(a35);
+  a34=(a34+a30);
+  a20=(a20*a36);
+  a28=(a28*a21);
+  a20=(a20-a28);
+  a20=(a20/a01);
+  a01=casadi_sq(a20);
+  a34=(a34+a01);
+  a14=(a14-a34);
+  a14=(a14/a25);
+  a14=sqrt(a14);
+  a32=(a32*a14);
+  a21=(a32*a21);
+  a15=(a15+a21);
+  a21=(a09*a02);
+  a21=(a15+a21);
+  a14=(a09*a03);
+  a29=(a14+a29);
+  a29=(a21-a29);
+  a29=(a29/a13);
+  a25=(a16*a29);
+  a36=(a32*a36);
+  a35=(a35+a36);
+  a36=(a17*a02);
+  a36=(a35+a36);
+  a34=(a17*a03);
+  a34=(a34+a27);
+  a36=(a36-a34);
+  a36=(a36/a13);
+  a34=(a09*a36);
+  a25=(a25+a34);
+  a25=asin(a25);
+  a34=cos(a25);
+  a20=(a24+a20);
+  a32=(a32*a33);
+  a20=(a20+a32);
+  a31=(a20-a31);
+  a31=(a31/a13);
+  a29=(a09*a29);
+  a36=(a17*a36);
+  a29=(a29+a36);
+  a31=atan2(a31,a29);
+  a29=sin(a31);
+  a36=(a34*a29);
+  a32=(a20-a24);
+  a32=(a32/a13);
+  a15=(a15+a02);
+  a33=(a03+a10);
+  a15=(a15-a33);
+  a15=(a15/a13);
+  a32=atan2(a32,a15);
+  a15=cos(a32);
+  a33=(a35/a13);
+  a33=asin(a33);
+  a27=cos(a33);
+  a01=(a15*a27);
+  a28=(a36*a01);
+  a31=cos(a31);
+  a30=(a31*a34);
+  a18=(a09*a30);
+  a25=sin(a25);
+  a12=(a16*a25);
+  a18=(a18+a12);
+  a32=sin(a32);
+  a12=(a27*a32);
+  a37=(a18*a12);
+  a28=(a28-a37);
+  a14=(a14+a04);
+  a21=(a21-a14);
+  a21=(a21/a13);
+  a14=(a17*a21);
+  a02=(a16*a02);
+  a35=(a35+a02);
+  a03=(a16*a03);
+  a03=(a03+a22);
+  a35=(a35-a03);
+  a35=(a35/a13);
+  a03=(a09*a35);
+  a14=(a14+a03);
+  a14=asin(a14);
+  a03=cos(a14);
+  a20=(a20-a23);
+  a20=(a20/a13);
+  a21=(a09*a21);
+  a35=(a16*a35);
+  a21=(a21+a35);
+  a20=atan2(a20,a21);
+  a21=sin(a20);
+  a35=(a03*a21);
+  a23=(a35*a08);
+  a20=cos(a20);
+  a22=(a20*a03);
+  a02=(a09*a22);
+  a14=sin(a14);
+  a04=(a17*a14);
+  a02=(a02+a04);
+  a04=(a09*a19);
+  a37=(a02*a04);
+  a22=(a16*a22);
+  a38=(a09*a14);
+  a22=(a22+a38);
+  a38=(a16*a19);
+  a39=(a22*a38);
+  a37=(a37+a39);
+  a23=(a23-a37);
+  a37=(a11*a23);
+  a39=(a22*a36);
+  a30=(a17*a30);
+  a40=(a09*a25);
+  a30=(a30+a40);
+  a40=(a35*a30);
+  a39=(a39-a40);
+  a40=(a01*a39);
+  a33=sin(a33);
+  a41=(a35*a18);
+  a42=(a02*a36);
+  a41=(a41-a42);
+  a42=(a33*a41);
+  a40=(a40+a42);
+  a42=(a02*a30);
+  a43=(a22*a18);
+  a42=(a42-a43);
+  a43=(a12*a42);
+  a40=(a40+a43);
+  a37=(a37/a40);
+  a43=(a28*a37);
+  a44=(a01*a22);
+  a45=(a33*a02);
+  a44=(a44-a45);
+  a45=(a36*a26);
+  a46=(a09*a00);
+  a47=(a18*a46);
+  a48=(a17*a00);
+  a49=(a30*a48);
+  a47=(a47+a49);
+  a45=(a45-a47);
+  a47=(a11*a45);
+  a47=(a47/a40);
+  a49=(a44*a47);
+  a50=(a43*a49);
+  a51=(a18*a33);
+  a52=(a30*a01);
+  a51=(a51-a52);
+  a52=(a51*a37);
+  a53=(a12*a02);
+  a54=(a01*a35);
+  a53=(a53-a54);
+  a54=(a53*a47);
+  a55=(a52*a54);
+  a50=(a50-a55);
+  a55=(a07*a50);
+  a56=arg[1]? arg[1][1] : 0;
+  a57=(a33*a35);
+  a58=(a12*a22);
+  a57=(a57-a58);
+  a58=(a57*a47);
+  a59=(a52*a58);
+  a60=(a30*a12);
+  a61=(a36*a33);
+  a60=(a60-a61);
+  a61=(a60*a37);
+  a62=(a61*a49);
+  a59=(a59-a62);
+  a62=(a56*a59);
+  a55=(a55+a62);
+  a62=arg[1]? arg[1][2] : 0;
+  a63=(a61*a54);
+  a64=(a43*a58);
+  a63=(a63-a64);
+  a64=(a62*a63);
+  a55=(a55+a64);
+  a64=(a12*a05);
+  a65=(a01*a06);
+  a64=(a64-a65);
+  a65=(a11*a64);
+  a65=(a65/a40);
+  a66=(a39*a65);
+  a67=(a66*a50);
+  a68=(a41*a65);
+  a69=(a68*a59);
+  a67=(a67+a69);
+  a69=(a42*a65);
+  a70=(a69*a63);
+  a67=(a67+a70);
+  a55=(a55/a67);
+  if (res[1]!=0) res[1][0]=a55;
+  a70=(a56*a49);
+  a71=(a62*a54);
+  a70=(a70-a71);
+  a70=(a66*a70);
+  a71=(a62*a58);
+  a72=(a07*a49);
+  a71=(a71-a72);
+  a71=(a68*a71);
+  a70=(a70+a71);
+  a71=(a07*a54);
+  a72=(a56*a58);
+  a71=(a71-a72);
+  a71=(a69*a71);
+  a70=(a70+a71);
+  a70=(a70/a67);
+  if (res[1]!=0) res[1][1]=a70;
+  a71=(a43*a62);
+  a72=(a52*a56);
+  a71=(a71-a72);
+  a71=(a66*a71);
+  a72=(a52*a07);
+  a62=(a61*a62);
+  a72=(a72-a62);
+  a72=(a68*a72);
+  a71=(a71+a72);
+  a56=(a61*a56);
+  a07=(a43*a07);
+  a56=(a56-a07);
+  a56=(a69*a56);
+  a71=(a71+a56);
+  a71=(a71/a67);
+  if (res[1]!=0) res[1][2]=a71;
+  a56=arg[2]? arg[2][0] : 0;
+  a07=(a17*a03);
+  a72=(a09*a20);
+  a72=(a14*a72);
+  a07=(a07-a72);
+  a07=(a07/a13);
+  a72=(a07*a66);
+  a62=(a09*a03);
+  a73=(a16*a20);
+  a73=(a14*a73);
+  a62=(a62-a73);
+  a62=(a62/a13);
+  a73=(a62*a68);
+  a72=(a72+a73);
+  a73=(a14*a21);
+  a73=(a73/a13);
+  a74=(a73*a69);
+  a72=(a72-a74);
+  a72=(a72*a55);
+  a74=(a11*a04);
+  a74=(a61+a74);
+  a75=(a07*a74);
+  a76=(a11*a38);
+  a76=(a43+a76);
+  a77=(a62*a76);
+  a75=(a75+a77);
+  a77=(a11*a08);
+  a77=(a52-a77);
+  a78=(a73*a77);
+  a75=(a75-a78);
+  a75=(a75*a70);
+  a72=(a72+a75);
+  a07=(a07*a58);
+  a62=(a62*a54);
+  a07=(a07+a62);
+  a73=(a73*a49);
+  a07=(a07-a73);
+  a07=(a07*a71);
+  a72=(a72+a07);
+  a07=(a03*a72);
+  a73=(a09*a07);
+  a62=(a03*a13);
+  a75=(a20/a62);
+  a78=(a75*a69);
+  a79=(a09*a21);
+  a79=(a79/a62);
+  a80=(a79*a66);
+  a81=(a16*a21);
+  a81=(a81/a62);
+  a62=(a81*a68);
+  a80=(a80+a62);
+  a78=(a78-a80);
+  a78=(a78*a55);
+  a77=(a75*a77);
+  a74=(a79*a74);
+  a76=(a81*a76);
+  a74=(a74+a76);
+  a77=(a77-a74);
+  a77=(a77*a70);
+  a78=(a78+a77);
+  a75=(a75*a49);
+  a79=(a79*a58);
+  a81=(a81*a54);
+  a79=(a79+a81);
+  a75=(a75-a79);
+  a75=(a75*a71);
+  a78=(a78+a75);
+  a75=(a21*a78);
+  a75=(a03*a75);
+  a14=(a14*a72);
+  a72=(a20*a14);
+  a75=(a75+a72);
+  a72=(a16*a75);
+  a73=(a73-a72);
+  a72=(a36*a73);
+  a79=(a34*a13);
+  a81=(a31/a79);
+  a77=(a81*a69);
+  a74=(a09*a29);
+  a74=(a74/a79);
+  a76=(a74*a66);
+  a80=(a17*a29);
+  a80=(a80/a79);
+  a79=(a80*a68);
+  a76=(a76+a79);
+  a77=(a77-a76);
+  a77=(a77*a55);
+  a76=(a81*a52);
+  a79=(a74*a61);
+  a62=(a80*a43);
+  a79=(a79+a62);
+  a76=(a76-a79);
+  a76=(a76*a70);
+  a77=(a77+a76);
+  a76=(a11*a26);
+  a76=(a49-a76);
+  a81=(a81*a76);
+  a79=(a11*a46);
+  a79=(a58+a79);
+  a74=(a74*a79);
+  a62=(a11*a48);
+  a62=(a54+a62);
+  a80=(a80*a62);
+  a74=(a74+a80);
+  a81=(a81-a74);
+  a81=(a81*a71);
+  a77=(a77+a81);
+  a81=(a31*a77);
+  a81=(a34*a81);
+  a74=(a16*a34);
+  a80=(a09*a31);
+  a80=(a25*a80);
+  a74=(a74-a80);
+  a74=(a74/a13);
+  a80=(a74*a66);
+  a82=(a09*a34);
+  a83=(a17*a31);
+  a83=(a25*a83);
+  a82=(a82-a83);
+  a82=(a82/a13);
+  a83=(a82*a68);
+  a80=(a80+a83);
+  a83=(a25*a29);
+  a83=(a83/a13);
+  a84=(a83*a69);
+  a80=(a80-a84);
+  a80=(a80*a55);
+  a84=(a74*a61);
+  a85=(a82*a43);
+  a84=(a84+a85);
+  a85=(a83*a52);
+  a84=(a84-a85);
+  a84=(a84*a70);
+  a80=(a80+a84);
+  a74=(a74*a79);
+  a82=(a82*a62);
+  a74=(a74+a82);
+  a83=(a83*a76);
+  a74=(a74-a83);
+  a74=(a74*a71);
+  a80=(a80+a74);
+  a25=(a25*a80);
+  a74=(a29*a25);
+  a81=(a81-a74);
+  a74=(a22*a81);
+  a72=(a72+a74);
+  a20=(a20*a78);
+  a03=(a03*a20);
+  a21=(a21*a14);
+  a03=(a03-a21);
+  a21=(a30*a03);
+  a80=(a34*a80);
+  a14=(a09*a80);
+  a29=(a29*a77);
+  a34=(a34*a29);
+  a31=(a31*a25);
+  a34=(a34+a31);
+  a31=(a17*a34);
+  a14=(a14-a31);
+  a31=(a35*a14);
+  a21=(a21+a31);
+  a72=(a72-a21);
+  a21=(a65*a72);
+  a31=(a27*a13);
+  a25=(a15/a31);
+  a10=(a69-a10);
+  a29=(a25*a10);
+  a31=(a32/a31);
+  a24=(a66+a24);
+  a77=(a31*a24);
+  a29=(a29-a77);
+  a29=(a29*a55);
+  a77=(a25*a52);
+  a20=(a31*a61);
+  a77=(a77-a20);
+  a77=(a77*a70);
+  a29=(a29+a77);
+  a25=(a25*a49);
+  a31=(a31*a58);
+  a25=(a25-a31);
+  a25=(a25*a71);
+  a29=(a29+a25);
+  a25=(a15*a29);
+  a25=(a27*a25);
+  a31=(a27/a13);
+  a77=(a31*a68);
+  a20=(a33*a15);
+  a20=(a20/a13);
+  a24=(a20*a24);
+  a77=(a77-a24);
+  a24=(a33*a32);
+  a24=(a24/a13);
+  a10=(a24*a10);
+  a77=(a77-a10);
+  a77=(a77*a55);
+  a10=(a31*a43);
+  a13=(a20*a61);
+  a10=(a10-a13);
+  a13=(a24*a52);
+  a10=(a10-a13);
+  a10=(a10*a70);
+  a77=(a77+a10);
+  a31=(a31*a54);
+  a20=(a20*a58);
+  a31=(a31-a20);
+  a24=(a24*a49);
+  a31=(a31-a24);
+  a31=(a31*a71);
+  a77=(a77+a31);
+  a31=(a33*a77);
+  a24=(a32*a31);
+  a25=(a25-a24);
+  a24=(a05*a25);
+  a20=(a06*a55);
+  a20=(a12*a20);
+  a24=(a24-a20);
+  a05=(a05*a55);
+  a05=(a01*a05);
+  a32=(a32*a29);
+  a32=(a27*a32);
+  a15=(a15*a31);
+  a32=(a32+a15);
+  a06=(a06*a32);
+  a05=(a05-a06);
+  a24=(a24-a05);
+  a24=(a11*a24);
+  a24=(a24/a40);
+  a05=(a65/a40);
+  a72=(a01*a72);
+  a06=(a39*a32);
+  a72=(a72-a06);
+  a27=(a27*a77);
+  a77=(a41*a27);
+  a06=(a18*a03);
+  a80=(a16*a80);
+  a34=(a09*a34);
+  a80=(a80-a34);
+  a34=(a35*a80);
+  a06=(a06+a34);
+  a07=(a17*a07);
+  a75=(a09*a75);
+  a07=(a07-a75);
+  a75=(a36*a07);
+  a34=(a02*a81);
+  a75=(a75+a34);
+  a06=(a06-a75);
+  a75=(a33*a06);
+  a77=(a77+a75);
+  a72=(a72+a77);
+  a77=(a42*a25);
+  a75=(a30*a07);
+  a34=(a02*a14);
+  a75=(a75+a34);
+  a34=(a18*a73);
+  a15=(a22*a80);
+  a34=(a34+a15);
+  a75=(a75-a34);
+  a34=(a12*a75);
+  a77=(a77+a34);
+  a72=(a72+a77);
+  a05=(a05*a72);
+  a24=(a24-a05);
+  a39=(a39*a24);
+  a21=(a21+a39);
+  a21=(a21*a55);
+  a39=(a12*a14);
+  a05=(a30*a25);
+  a39=(a39+a05);
+  a05=(a33*a81);
+  a77=(a36*a27);
+  a05=(a05+a77);
+  a39=(a39-a05);
+  a39=(a37*a39);
+  a05=(a08*a03);
+  a19=(a19*a70);
+  a19=(a35*a19);
+  a05=(a05-a19);
+  a04=(a04*a07);
+  a08=(a08*a70);
+  a19=(a09*a08);
+  a19=(a02*a19);
+  a04=(a04+a19);
+  a38=(a38*a73);
+  a16=(a16*a08);
+  a16=(a22*a16);
+  a38=(a38+a16);
+  a04=(a04+a38);
+  a05=(a05-a04);
+  a05=(a11*a05);
+  a05=(a05/a40);
+  a04=(a37/a40);
+  a04=(a04*a72);
+  a05=(a05-a04);
+  a60=(a60*a05);
+  a39=(a39+a60);
+  a39=(a39*a70);
+  a21=(a21+a39);
+  a39=(a35*a27);
+  a60=(a33*a03);
+  a39=(a39+a60);
+  a60=(a22*a25);
+  a04=(a12*a73);
+  a60=(a60+a04);
+  a39=(a39-a60);
+  a39=(a47*a39);
+  a60=(a26*a81);
+  a00=(a00*a71);
+  a00=(a36*a00);
+  a60=(a60-a00);
+  a46=(a46*a80);
+  a26=(a26*a71);
+  a09=(a09*a26);
+  a09=(a18*a09);
+  a46=(a46+a09);
+  a48=(a48*a14);
+  a17=(a17*a26);
+  a17=(a30*a17);
+  a48=(a48+a17);
+  a46=(a46+a48);
+  a60=(a60-a46);
+  a11=(a11*a60);
+  a11=(a11/a40);
+  a60=(a47/a40);
+  a60=(a60*a72);
+  a11=(a11-a60);
+  a57=(a57*a11);
+  a39=(a39+a57);
+  a39=(a39*a71);
+  a21=(a21+a39);
+  a56=(a56-a21);
+  a50=(a56*a50);
+  a21=arg[2]? arg[2][1] : 0;
+  a06=(a65*a06);
+  a41=(a41*a24);
+  a06=(a06+a41);
+  a06=(a06*a55);
+  a81=(a01*a81);
+  a36=(a36*a32);
+  a81=(a81-a36);
+  a36=(a12*a80);
+  a41=(a18*a25);
+  a36=(a36+a41);
+  a81=(a81-a36);
+  a81=(a37*a81);
+  a28=(a28*a05);
+  a81=(a81+a28);
+  a81=(a81*a70);
+  a06=(a06+a81);
+  a25=(a02*a25);
+  a12=(a12*a07);
+  a25=(a25+a12);
+  a03=(a01*a03);
+  a35=(a35*a32);
+  a03=(a03-a35);
+  a25=(a25-a03);
+  a25=(a47*a25);
+  a53=(a53*a11);
+  a25=(a25+a53);
+  a25=(a25*a71);
+  a06=(a06+a25);
+  a21=(a21-a06);
+  a59=(a21*a59);
+  a50=(a50+a59);
+  a59=arg[2]? arg[2][2] : 0;
+  a65=(a65*a75);
+  a42=(a42*a24);
+  a65=(a65+a42);
+  a65=(a65*a55);
+  a80=(a33*a80);
+  a18=(a18*a27);
+  a80=(a80+a18);
+  a14=(a01*a14);
+  a30=(a30*a32);
+  a14=(a14-a30);
+  a80=(a80-a14);
+  a37=(a37*a80);
+  a51=(a51*a05);
+  a37=(a37+a51);
+  a37=(a37*a70);
+  a65=(a65+a37);
+  a01=(a01*a73);
+  a22=(a22*a32);
+  a01=(a01-a22);
+  a02=(a02*a27);
+  a33=(a33*a07);
+  a02=(a02+a33);
+  a01=(a01-a02);
+  a47=(a47*a01);
+  a44=(a44*a11);
+  a47=(a47+a44);
+  a47=(a47*a71);
+  a65=(a65+a47);
+  a59=(a59-a65);
+  a63=(a59*a63);
+  a50=(a50+a63);
+  a50=(a50/a67);
+  if (res[2]!=0) res[2][0]=a50;
+  a50=(a21*a49);
+  a63=(a59*a54);
+  a50=(a50-a63);
+  a50=(a66*a50);
+  a63=(a59*a58);
+  a49=(a56*a49);
+  a63=(a63-a49);
+  a63=(a68*a63);
+  a50=(a50+a63);
+  a54=(a56*a54);
+  a58=(a21*a58);
+  a54=(a54-a58);
+  a54=(a69*a54);
+  a50=(a50+a54);
+  a50=(a50/a67);
+  if (res[2]!=0) res[2][1]=a50;
+  a50=(a43*a59);
+  a54=(a52*a21);
+  a50=(a50-a54);
+  a66=(a66*a50);
+  a52=(a52*a56);
+  a59=(a61*a59);
+  a52=(a52-a59);
+  a68=(a68*a52);
+  a66=(a66+a68);
+  a61=(a61*a21);
+  a43=(a43*a56);
+  a61=(a61-a43);
+  a69=(a69*a61);
+  a66=(a66+a69);
+  a66=(a66/a67);
+  if (res[2]!=0) res[2][2]=a66;
+  a64=casadi_fabs(a64);
+  a23=casadi_fabs(a23);
+  a45=casadi_fabs(a45);
+  a23=casadi_fmin(a23,a45);
+  a64=casadi_fmin(a64,a23);
+  if (res[3]!=0) res[3][0]=a64;
+  a40=casadi_fabs(a40);
+  if (res[3]!=0) res[3][1]=a40;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int joint_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f13(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int joint_reference_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void joint_reference_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void joint_reference_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void joint_reference_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int joint_reference_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int joint_reference_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real joint_reference_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* joint_reference_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "dx";
+    case 2: return "ddx";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* joint_reference_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "theta";
+    case 1: return "dtheta";
+    case 2: return "ddtheta";
+    case 3: return "sing";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* joint_reference_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* joint_reference_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int joint_reference_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int joint_reference_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* full_coordinates:(theta[3],p[11])->(q[12]) */
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29;
@@ -10411,7 +11316,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int full_coordinates(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int full_coordinates_checkout(void) {
@@ -10484,7 +11389,7 @@ CASADI_SYMBOL_EXPORT int full_coordinates_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* full_velocity:(theta[3],dtheta[3],p[11])->(dq[12]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -10946,7 +11851,7 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int full_velocity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f14(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int full_velocity_checkout(void) {
@@ -11021,7 +11926,7 @@ CASADI_SYMBOL_EXPORT int full_velocity_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* full_mass_matrix:(q[12],p[11])->(M[12x12,24nz]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[1]? arg[1][7] : 0;
@@ -11116,7 +12021,7 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int full_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f15(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int full_mass_matrix_checkout(void) {
@@ -11189,7 +12094,7 @@ CASADI_SYMBOL_EXPORT int full_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* full_coriolis:(q[12],dq[12],p[11])->(C[12x12,21nz]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   a00=5.0000000000000000e-01;
@@ -11355,7 +12260,7 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int full_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int full_coriolis_checkout(void) {
@@ -11430,7 +12335,7 @@ CASADI_SYMBOL_EXPORT int full_coriolis_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* full_gravity:(q[12],p[11])->(g[12x1,10nz]) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=arg[1]? arg[1][9] : 0;
   a1=arg[1]? arg[1][0] : 0;
@@ -11516,7 +12421,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int full_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f17(arg, res, iw, w, mem);
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int full_gravity_checkout(void) {
@@ -11589,7 +12494,7 @@ CASADI_SYMBOL_EXPORT int full_gravity_work_bytes(casadi_int *sz_arg, casadi_int*
 }
 
 /* constraint:(q[12],p[11])->(phi[9]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18;
   a00=arg[0]? arg[0][9] : 0;
@@ -11713,7 +12618,7 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int constraint(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f18(arg, res, iw, w, mem);
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int constraint_checkout(void) {
@@ -11786,7 +12691,7 @@ CASADI_SYMBOL_EXPORT int constraint_work_bytes(casadi_int *sz_arg, casadi_int* s
 }
 
 /* constraint_jacobian:(q[12],p[11])->(Phi[9x12,34nz]) */
-static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[1]? arg[1][0] : 0;
   a1=arg[0]? arg[0][0] : 0;
@@ -11927,7 +12832,7 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int constraint_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f19(arg, res, iw, w, mem);
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int constraint_jacobian_checkout(void) {
@@ -12000,7 +12905,7 @@ CASADI_SYMBOL_EXPORT int constraint_jacobian_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* constraint_bias:(q[12],dq[12],p[11])->(Phidot_dq[9]) */
-static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
   a00=arg[1]? arg[1][0] : 0;
@@ -12197,7 +13102,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int constraint_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f20(arg, res, iw, w, mem);
+  return casadi_f21(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int constraint_bias_checkout(void) {
@@ -12272,7 +13177,7 @@ CASADI_SYMBOL_EXPORT int constraint_bias_work_bytes(casadi_int *sz_arg, casadi_i
 }
 
 /* control_ctc:(X[15],ref[9],p_hat[11],gains[6])->(u[3],dW[9]) */
-static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -13874,7 +14779,7 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int control_ctc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f21(arg, res, iw, w, mem);
+  return casadi_f22(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int control_ctc_checkout(void) {
@@ -13953,7 +14858,7 @@ CASADI_SYMBOL_EXPORT int control_ctc_work_bytes(casadi_int *sz_arg, casadi_int* 
 }
 
 /* control_smc:(X[15],ref[9],p_hat[11],gains[10])->(u[3],dW[9]) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -15644,7 +16549,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int control_smc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f22(arg, res, iw, w, mem);
+  return casadi_f23(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int control_smc_checkout(void) {
@@ -15723,7 +16628,7 @@ CASADI_SYMBOL_EXPORT int control_smc_work_bytes(casadi_int *sz_arg, casadi_int* 
 }
 
 /* control_nnsmc:(X[15],ref[9],p_hat[11],gains[15])->(u[3],dW[9]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -17480,7 +18385,7 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int control_nnsmc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f23(arg, res, iw, w, mem);
+  return casadi_f24(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int control_nnsmc_checkout(void) {
@@ -17559,7 +18464,7 @@ CASADI_SYMBOL_EXPORT int control_nnsmc_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* step_ctc:(X[15],ref[9x3],d[3x3],p[11],p_hat[11],gains[6],h)->(X_next[15],u[3]) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -25827,7 +26732,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int step_ctc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f24(arg, res, iw, w, mem);
+  return casadi_f25(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int step_ctc_checkout(void) {
@@ -25912,7 +26817,7 @@ CASADI_SYMBOL_EXPORT int step_ctc_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 }
 
 /* step_smc:(X[15],ref[9x3],d[3x3],p[11],p_hat[11],gains[10],h)->(X_next[15],u[3]) */
-static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -34878,7 +35783,7 @@ static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int step_smc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f25(arg, res, iw, w, mem);
+  return casadi_f26(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int step_smc_checkout(void) {
@@ -34963,7 +35868,7 @@ CASADI_SYMBOL_EXPORT int step_smc_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 }
 
 /* step_nnsmc:(X[15],ref[9x3],d[3x3],p[11],p_hat[11],gains[15],h)->(X_next[15],u[3]) */
-static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -44243,7 +45148,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int step_nnsmc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f26(arg, res, iw, w, mem);
+  return casadi_f27(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int step_nnsmc_checkout(void) {
@@ -44328,7 +45233,7 @@ CASADI_SYMBOL_EXPORT int step_nnsmc_work_bytes(casadi_int *sz_arg, casadi_int* s
 }
 
 /* plant_step:(state[6],u[3],d[3x3],p[11],h)->(state_next[6]) */
-static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -50502,7 +51407,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f27(arg, res, iw, w, mem);
+  return casadi_f28(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int plant_step_checkout(void) {

@@ -42,6 +42,8 @@
  *       kinetic and potential energy T, V (J)
  *   singularity_measures(theta[3x1], p[11x1]) -> sing[2x1]
  *       [min_i |u_i . a_i|, |det A|] in [0, 1]; 0 at a serial / parallel singularity
+ *   joint_reference(x[3x1], dx[3x1], ddx[3x1], p[11x1]) -> theta[3x1], dtheta[3x1], ddtheta[3x1], sing[2x1]
+ *       theta_d = ik(x), J^-1 dx, J^-1 (ddx - Jdot dtheta_d) and singularity_measures
  *   full_coordinates(theta[3x1], p[11x1]) -> q[12x1]
  *       redundant coordinates q = [theta, psi, x] on the loop-closure manifold
  *   full_velocity(theta[3x1], dtheta[3x1], p[11x1]) -> dq[12x1]
@@ -326,6 +328,24 @@ int singularity_measures_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define singularity_measures_SZ_RES 1
 #define singularity_measures_SZ_IW 0
 #define singularity_measures_SZ_W 0
+int joint_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int joint_reference_checkout(void);
+void joint_reference_release(int mem);
+void joint_reference_incref(void);
+void joint_reference_decref(void);
+casadi_int joint_reference_n_in(void);
+casadi_int joint_reference_n_out(void);
+casadi_real joint_reference_default_in(casadi_int i);
+const char* joint_reference_name_in(casadi_int i);
+const char* joint_reference_name_out(casadi_int i);
+const casadi_int* joint_reference_sparsity_in(casadi_int i);
+const casadi_int* joint_reference_sparsity_out(casadi_int i);
+int joint_reference_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int joint_reference_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define joint_reference_SZ_ARG 4
+#define joint_reference_SZ_RES 4
+#define joint_reference_SZ_IW 0
+#define joint_reference_SZ_W 0
 int full_coordinates(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int full_coordinates_checkout(void);
 void full_coordinates_release(int mem);

@@ -1,0 +1,245 @@
+# An independent MuJoCo (MJCF) model of the Delta robot, for validating the compiled dynamics.
+"""MJCF description of the Delta robot of a :class:`deltactl.Params`.
+
+This module only produces strings and arrays; it does not import ``mujoco``.
+The model is a second, independent implementation of the physics described in
+``CONVENTIONS.md``: MuJoCo builds its own mass matrix, bias forces and
+loop-closure constraint from rigid bodies, and the tests compare them with the
+compiled reduced model.
+
+Frames
+------
+MuJoCo's world frame *is* the base frame O of the conventions: z points down
+and the gravity vector is ``(0, 0, +g)``.  Each leg ``i`` (``alpha_i = 2 pi i / 3``)
+is a kinematic tree::
+
+    world -> arm_i (hinge "shoulder_i", axis -e_t) -> rod_i (ball "elbow_i")
+
+``arm_i`` sits at ``B_i = R e_r`` with its frame rotated by ``alpha_i`` about z,
+so its local axes are ``(e_r, e_t, z)`` at ``theta_i = 0``.  The hinge axis is
+local ``-y`` (``-e_t``), so positive ``theta_i`` moves the elbow down (+z),
+``E_i = B_i + L1 (cos theta_i e_r + sin theta_i z)``.  ``rod_i`` sits at the
+elbow (local ``(L1, 0, 0)`` of the arm) and its local x axis is the rod
+direction.  The platform is a body with three slide joints along the world
+axes (its qpos *is* the platform point ``x``, m); leg i's site on it is at
+``r e_r``.  The loop closures ``|P_i - E_i| = L2`` are three ``connect``
+equality constraints between the site ``rod_end_i`` (local ``(L2, 0, 0)`` of the
+rod) and the site ``platform_i``, given by sites so that they need not hold at
+the reference configuration ``qpos0``.
+
+qpos (18) and qvel (15) are, in order: ``shoulder_0`` (1 / 1), ``elbow_0``
+(quaternion 4 / angular velocity in the rod frame 3), leg 1, leg 2, then
+``platform_x, platform_y, platform_z`` (3 / 3).  :func:`qpos_from_coordinates`
+maps the project's redundant coordinates ``q = [theta, psi, x]`` to qpos.
+
+Inertia
+-------
+- Upper arm: mass ``m1`` at ``(L1/2, 0, 0)``; about its centre of mass
+  ``I1 - m1 (L1/2)^2`` about the two perpendicular axes (``I1`` is about the
+  shoulder axis) and ``axial_inertia`` about the arm's own axis.  The arm only
+  rotates about the hinge, so only the hinge-axis value enters the dynamics;
+  the tiny axial value has no effect at all.
+- Distal rod: mass ``m2`` at ``(L2/2, 0, 0)``; ``I2`` about both perpendicular
+  axes and ``axial_inertia`` about the rod axis (MuJoCo needs a positive
+  value; the reduced model has exactly zero).  The ball joint adds a spin
+  degree of freedom about the rod axis that the reduced model does not have.
+  No force or torque acts about that axis (the joint, the centre of mass and
+  the connect point all lie on it, and the body is axisymmetric), so a rod
+  started without spin never spins: its angular velocity stays perpendicular
+  to the rod and ``axial_inertia`` multiplies exactly zero.  The static tests
+  use this by building the velocity basis with zero axial spin, which makes
+  the projected mass matrix independent of ``axial_inertia``; dynamically its
+  only effect is through round-off (a stiff-ish, decoupled spin mode), which
+  stays far below the test tolerance for 1e-12 ... 1e-8 kg m^2.
+- Platform: point mass ``mP``; it only translates, so its (tiny) rotational
+  inertia never enters.
+
+Geometry (capsules) is visual only: ``contype = conaffinity = 0`` and
+``inertiafromgeom="false"``, so it neither collides nor adds mass; contacts are
+disabled as well.
+
+Solver choices (defaults)
+-------------------------
+- ``integrator="RK4"``, ``timestep = 1e-4`` s.
+- Constraint solver Newton, ``tolerance = 1e-15``, 50 iterations, dense
+  Jacobian.  With only equality constraints the solver's problem is
+  quadratic, so Newton converges in one iteration to round-off.
+- Equality constraints: MuJoCo's constraints are soft.  The impedance ``d``
+  is clamped to at most 0.9999 (``mjMAXIMP``), so ``solimp = "0.9999 0.9999 ..."``
+  is the stiffest possible: it leaves a regularisation of
+  ``(1 - d)/d = 1e-4`` of the constraint-space inverse inertia.  The remaining
+  freedom is the reference acceleration ``a_ref = -b v - k d r`` of the
+  violation ``r``: ``solref = (-k, -b)`` in MuJoCo's *direct* format, default
+  ``k = 1e8 /s^2, b = 2e4 /s`` (critically damped, rate 1e4 /s; a
+  positive "timeconst" would be clamped to ``>= 2 timestep`` by MuJoCo's
+  ``refsafe`` and is equivalent to ``k = 2.5e7``).  The regularisation
+  leaves a violation of order ``1e-4 |a| / k``, about 1e-11 m here, and
+  because constraint forces act orthogonally to the loop-closure manifold
+  they do not change the motion of theta at all while the state is on it.
+  ``k dt^2 = 1`` and ``b dt = 2`` keep the RK4 step of the violation
+  dynamics stable.  With these choices MuJoCo reproduces the reduced model's
+  theta(t) to about 1e-9 rad over 0.5 s (see ``tests/test_mujoco.py``; RK4
+  with the torque sampled at each step's midpoint).
+"""
+
+import math
+
+import numpy as np
+
+from .params import Params
+
+__all__ = ["mjcf_xml", "qpos_from_coordinates", "LEG_ANGLES", "NQ", "NV"]
+
+#: Leg angles alpha_i (rad).
+LEG_ANGLES = (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
+#: Sizes of MuJoCo's qpos and qvel for this model.
+NQ, NV = 18, 15
+
+
+def _f(v):
+    """Format numbers for XML at full double precision."""
+    return " ".join(repr(float(x)) for x in np.ravel(v))
+
+
+def mjcf_xml(params=None, *, timestep=1e-4, axial_inertia=1e-12,
+             solref=(-1e8, -2e4), solimp=(0.9999, 0.9999, 0.001, 0.5, 2.0),
+             tolerance=1e-15, iterations=50):
+    """The MJCF XML of the Delta robot of ``params``.
+
+    Parameters
+    ----------
+    params : Params, optional
+        The robot (default :meth:`Params.paper`).  Its ``damping`` (N m s/rad)
+        becomes the shoulder joints' damping and ``g`` (m/s^2) the gravity
+        ``(0, 0, +g)``.
+    timestep : float
+        Integration step (s).
+    axial_inertia : float
+        Moment of inertia (kg m^2) of the upper arm and the distal rod about
+        their own axes, which is zero in the reduced model; MuJoCo needs a
+        positive value.  See the module docstring for why it does not matter.
+    solref, solimp : sequence of float
+        MuJoCo ``solref`` (2) and ``solimp`` (5) of the three ``connect``
+        equality constraints.  ``solref = (-k, -b)`` is the direct format,
+        stiffness ``k`` (1/s^2) and damping ``b`` (1/s) of the violation.
+    tolerance : float
+        Constraint solver tolerance (dimensionless).
+    iterations : int
+        Maximum constraint solver iterations.
+
+    Returns
+    -------
+    str
+        The XML, for ``mujoco.MjModel.from_xml_string``.
+
+    Raises
+    ------
+    ValueError
+        If ``params`` is not a ``Params``, if the upper arm's inertia about
+        its centre of mass ``I1 - m1 L1^2 / 4`` would not be positive, or if
+        a numerical option is not positive.
+    """
+    p = Params.paper() if params is None else params
+    if not isinstance(p, Params):
+        raise ValueError("params must be a deltactl.Params")
+    for name, v in (("timestep", timestep), ("axial_inertia", axial_inertia),
+                    ("tolerance", tolerance), ("iterations", iterations)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name}={v!r} must be a positive number")
+    if len(solref) != 2 or len(solimp) != 5:
+        raise ValueError("solref needs 2 numbers and solimp 5")
+    i1c = p.I1 - p.m1 * (p.L1 / 2) ** 2
+    if i1c <= 0:
+        raise ValueError(
+            f"parameter I1={p.I1} is below m1 (L1/2)^2 = {p.m1 * (p.L1 / 2) ** 2:g} kg m^2: "
+            "the upper arm's inertia about its centre of mass would not be positive")
+    eps = float(axial_inertia)
+    vis = 'contype="0" conaffinity="0" group="1"'
+
+    legs = []
+    for i, a in enumerate(LEG_ANGLES):
+        er = np.array([math.cos(a), math.sin(a), 0.0])
+        quat = [math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)]
+        legs.append(f"""
+    <body name="arm_{i}" pos="{_f(p.R * er)}" quat="{_f(quat)}">
+      <joint name="shoulder_{i}" type="hinge" axis="0 -1 0" damping="{_f(p.damping)}"/>
+      <inertial pos="{_f([p.L1 / 2, 0, 0])}" mass="{_f(p.m1)}" diaginertia="{_f([eps, i1c, i1c])}"/>
+      <geom type="capsule" fromto="0 0 0 {_f([p.L1, 0, 0])}" size="0.012" {vis}/>
+      <body name="rod_{i}" pos="{_f([p.L1, 0, 0])}">
+        <joint name="elbow_{i}" type="ball"/>
+        <inertial pos="{_f([p.L2 / 2, 0, 0])}" mass="{_f(p.m2)}" diaginertia="{_f([eps, p.I2, p.I2])}"/>
+        <geom type="capsule" fromto="0 0 0 {_f([p.L2, 0, 0])}" size="0.006" {vis}/>
+        <site name="rod_end_{i}" pos="{_f([p.L2, 0, 0])}"/>
+      </body>
+    </body>""")
+    sites = "".join(
+        f'\n      <site name="platform_{i}" pos="{_f(p.r * np.array([math.cos(a), math.sin(a), 0.0]))}"/>'
+        for i, a in enumerate(LEG_ANGLES))
+    eq = "".join(
+        f'\n    <connect name="loop_{i}" site1="rod_end_{i}" site2="platform_{i}" '
+        f'solref="{_f(solref)}" solimp="{_f(solimp)}"/>' for i in range(3))
+    motors = "".join(
+        f'\n    <motor name="motor_{i}" joint="shoulder_{i}" gear="1" ctrllimited="false"/>'
+        for i in range(3))
+    return f"""<mujoco model="deltactl_delta">
+  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
+  <option timestep="{_f(timestep)}" gravity="{_f([0, 0, p.g])}" integrator="RK4"
+          solver="Newton" iterations="{int(iterations)}" tolerance="{_f(tolerance)}"
+          jacobian="dense">
+    <flag contact="disable"/>
+  </option>
+  <worldbody>{"".join(legs)}
+    <body name="platform">
+      <joint name="platform_x" type="slide" axis="1 0 0"/>
+      <joint name="platform_y" type="slide" axis="0 1 0"/>
+      <joint name="platform_z" type="slide" axis="0 0 1"/>
+      <inertial pos="0 0 0" mass="{_f(p.mP)}" diaginertia="{_f([eps, eps, eps])}"/>
+      <geom type="cylinder" size="{_f([p.r, 0.005])}" {vis}/>{sites}
+    </body>
+  </worldbody>
+  <equality>{eq}
+  </equality>
+  <actuator>{motors}
+  </actuator>
+</mujoco>
+"""
+
+
+def _quat_mul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def qpos_from_coordinates(q):
+    """MuJoCo qpos (18) of the redundant coordinates ``q = [theta, psi, x]`` (12).
+
+    Parameters
+    ----------
+    q : array_like, shape (12,)
+        Joint angles theta (rad), rod chart angles psi (rad, two per leg:
+        ``psi_i1`` in the arm's plane, ``psi_i2`` out of it; see
+        ``derive.lagrangian``) and platform point x (m).
+
+    Returns
+    -------
+    numpy.ndarray, shape (18,)
+        ``[theta_0, quat_0 (4), theta_1, quat_1, theta_2, quat_2, x (3)]``.
+        ``quat_i`` rotates the arm frame's x axis onto the rod direction:
+        first ``psi_i2`` about z, then ``psi_i1 - theta_i`` about ``-y``.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.shape != (12,):
+        raise ValueError(f"q must have shape (12,), got {q.shape}")
+    out = []
+    for i in range(3):
+        th, p1, p2 = q[i], q[3 + 2 * i], q[4 + 2 * i]
+        b = p1 - th
+        q_tilt = np.array([math.cos(p2 / 2), 0.0, 0.0, math.sin(p2 / 2)])
+        q_plane = np.array([math.cos(b / 2), 0.0, -math.sin(b / 2), 0.0])
+        out += [th, *_quat_mul(q_plane, q_tilt)]
+    out += list(q[9:12])
+    return np.array(out)

@@ -1,0 +1,358 @@
+"""Closed-loop simulation: the compiled RK4 loop over the horizon, and its Python reference.
+
+The whole loop runs in compiled code: the derive stage generated one RK4 step of
+each closed loop (``step_<controller>``, continuous mode) and of the plant alone
+(``plant_step``, sampled mode); here CasADi ``mapaccum`` chains those steps over
+the horizon in one call, with no Python per step.  ``engine="python"`` runs a
+plain Python loop over the same compiled steps (the reference implementation;
+the two agree to rounding).
+"""
+
+import dataclasses
+import functools
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from .controllers import make_controller
+from .metrics import compute_metrics
+from .params import INERTIAL_NAMES, PARAM_NAMES, Params
+from .robot import Delta
+from .trajectory import CallableTrajectory, PaperCircle, Trajectory, joint_reference
+
+__all__ = ["simulate", "Plan", "SimulationResult", "SimulationDiverged", "disturbance_torque"]
+
+MODES = ("continuous", "sampled")
+
+
+def disturbance_torque(t, scale=1.0):
+    """The paper's joint disturbance ``scale * [sin 20t, cos 20t, sin 20t]`` (N m), shape (N, 3)."""
+    t = np.asarray(t, float)
+    return scale * np.column_stack([np.sin(20 * t), np.cos(20 * t), np.sin(20 * t)])
+
+
+@dataclasses.dataclass
+class SimulationResult:
+    """One closed-loop run, one row per output sample.
+
+    Attributes
+    ----------
+    t : (N,) s
+    theta, theta_d, dtheta : (N, 3) rad, rad/s
+    x, x_d : (N, 3) m
+    u : (N, 3) N m, the control torque (without the disturbance)
+    metrics : dict
+        See :data:`deltactl.metrics.METRIC_KEYS`.
+    complete : bool
+        False if the run diverged; the arrays then stop before the failure.
+    message : str
+        Why the run stopped early, or "".
+    options : dict
+        Every option used, for the record.
+    """
+
+    t: np.ndarray
+    theta: np.ndarray
+    dtheta: np.ndarray
+    theta_d: np.ndarray
+    x: np.ndarray
+    x_d: np.ndarray
+    u: np.ndarray
+    metrics: dict
+    complete: bool = True
+    message: str = ""
+    options: dict = dataclasses.field(default_factory=dict)
+
+
+class SimulationDiverged(RuntimeError):
+    """The closed loop diverged; ``.result`` holds the samples up to the failure."""
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
+
+
+#: Steps chained by one compiled ``mapaccum`` call; a horizon runs as a few such
+#: calls (building one mapaccum costs time growing with its length, so chunks of
+#: this size are built once and reused for any duration).
+CHUNK = 1000
+
+
+@functools.lru_cache(maxsize=32)
+def _continuous_loop(library, controller, n):
+    return library[f"step_{controller}"].mapaccum(f"loop_{controller}_{n}", n)
+
+
+def _run_chunked(loop_of, n, X0, per_step, fixed, width):
+    """Chain ``n`` steps in chunks of ``CHUNK``; ``per_step`` inputs hold ``width`` columns a step.
+
+    Returns the concatenated outputs (columns: one block per step).
+    """
+    outs, X, k = [], X0, 0
+    while k < n:
+        m = min(CHUNK, n - k)
+        res = loop_of(m)(X, *[a[:, k * w:(k + m) * w] for a, w in zip(per_step, width)], *fixed)
+        res = [np.asarray(r) for r in res]
+        X = res[0][:, -1]
+        outs.append(res)
+        k += m
+    return [np.hstack([o[i] for o in outs]) for i in range(len(outs[0]))]
+
+
+@functools.lru_cache(maxsize=32)
+def _sampled_loop(library, controller, n_sub, n_periods):
+    """One control period (law once, n_sub plant steps under the held torque), chained."""
+    ctrl, plant = library[f"control_{controller}"], library["plant_step"]
+    X, ref = ca.MX.sym("X", 15), ca.MX.sym("ref", 9)
+    d = ca.MX.sym("d", 3, 3 * n_sub)
+    p, ph = ca.MX.sym("p", len(PARAM_NAMES)), ca.MX.sym("p_hat", len(PARAM_NAMES))
+    gains, h = ca.MX.sym("gains", ctrl.size1_in(3)), ca.MX.sym("h")
+    u, dW = ctrl(X, ref, ph, gains)
+    states = plant.mapaccum(n_sub)(X[0:6], u, d, p, h)
+    Xn = ca.vertcat(states[:, -1], X[6:15] + n_sub * h * dW)
+    period = ca.Function("period", [X, ref, d, p, ph, gains, h], [Xn, u, states])
+    return period.mapaccum(f"sampled_{controller}_{n_sub}_{n_periods}", n_periods)
+
+
+def _steps(name, value, step):
+    n = round(value / step)
+    if n < 1 or abs(n * step - value) > 1e-9 * max(value, step):
+        raise ValueError(f"{name}={value:g} s must be a positive multiple of the step {step:g} s")
+    return n
+
+
+def simulate(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *,
+             params=None, model_params=None, trajectory=None, h=1e-4, mode="continuous",
+             control_rate=1000.0, output_rate=1000.0, engine="compiled", robot=None, **gains):
+    """Simulate one controller tracking a platform trajectory.
+
+    Parameters
+    ----------
+    controller : {"ctc", "smc", "nnsmc"} or controller instance
+        The control law (section 3); gain overrides go in ``**gains`` (e.g.
+        ``Kp=200``, ``switching="arctan"``).
+    duration : float
+        Simulated time (s).
+    mismatch : float
+        The controllers' model is ``params.scaled(mismatch)`` (ignored when
+        ``model_params`` is given).
+    disturbance : bool, float or callable
+        The paper's joint disturbance on (True), off (False), scaled (float), or
+        ``f(t) -> (N, 3)`` torques (N m).
+    params : Params, optional
+        The robot (default: the paper's).
+    model_params : Params, optional
+        The controllers' model; it must share the robot's geometry and g.
+    trajectory : Trajectory or callable, optional
+        Desired platform motion (default: the paper's circle).
+    h : float
+        RK4 step (s), default 1e-4.
+    mode : {"continuous", "sampled"}
+        Law evaluated inside the ODE (every RK4 stage), or held over
+        ``1/control_rate`` with the weights updated at that rate.
+    control_rate, output_rate : float
+        Control rate in sampled mode, and rate of the returned samples (Hz).
+    engine : {"compiled", "python"}
+        ``mapaccum`` over the compiled steps, or the Python reference loop.
+    robot : Delta, optional
+        An already loaded robot for ``params``.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ValueError
+        For invalid options or a trajectory outside the workspace.
+    SimulationDiverged
+        If the state becomes non-finite or leaves the workspace; ``.result`` keeps
+        the samples computed before.
+    """
+    if robot is None:
+        params = params if params is not None else Params.paper()
+        if not isinstance(params, Params):
+            raise ValueError("params must be a deltactl.Params")
+        robot = Delta(params)
+    elif params is not None and params != robot.params:
+        raise ValueError("params and robot.params differ; pass one of them")
+    ctrl = make_controller(controller, **gains)
+    if model_params is None:
+        model_params = robot.params.scaled(mismatch)
+    plan = Plan(robot, duration=duration, trajectory=trajectory, h=h, mode=mode,
+                control_rate=control_rate, output_rate=output_rate)
+    res = plan.run(ctrl, model_params, disturbance=disturbance, engine=engine)
+    res.options["mismatch"] = mismatch
+    if not res.complete:
+        raise SimulationDiverged(res.message, res)
+    return res
+
+
+class Plan:
+    """What every run over one trajectory and horizon shares: the reference at all RK4 stages.
+
+    Build it once and :meth:`run` it for many controllers, models, disturbances
+    or payloads (the robot's geometry is fixed by ``robot``; its inertial
+    parameters may change per run).
+
+    Parameters
+    ----------
+    robot : Delta
+        Geometry for the reference (inverse kinematics) and default plant.
+    duration, trajectory, h, mode, control_rate, output_rate
+        As in :func:`simulate`.
+    """
+
+    def __init__(self, robot, duration=2.0, trajectory=None, h=1e-4, mode="continuous",
+                 control_rate=1000.0, output_rate=1000.0):
+        if mode not in MODES:
+            raise ValueError(f"mode={mode!r}: choose 'continuous' or 'sampled'")
+        for name, v in (("duration", duration), ("h", h), ("output_rate", output_rate),
+                        ("control_rate", control_rate)):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}={v!r} must be a positive number")
+        self.robot, self.duration, self.h, self.mode = robot, float(duration), float(h), mode
+        self.control_rate, self.output_rate = float(control_rate), float(output_rate)
+        self.n = n = _steps("duration", duration, h)
+        self.k_out = _steps("output period 1/output_rate", 1.0 / output_rate, h)
+        self.n_sub = _steps("control period 1/control_rate", 1.0 / control_rate, h) if mode == "sampled" else 1
+        if n % self.n_sub:
+            raise ValueError(f"duration={duration:g} s must be a whole number of control periods "
+                             f"(1/control_rate = {1 / control_rate:g} s)")
+        traj = trajectory if trajectory is not None else PaperCircle()
+        self.trajectory = traj if isinstance(traj, Trajectory) else CallableTrajectory(traj)
+        # Reference at every RK4 stage time t_j = j h/2.
+        self.t_half = np.arange(2 * n + 1) * (h / 2)
+        self.ref = joint_reference(robot, self.trajectory, self.t_half)
+        self.R9 = self.ref.stacked()
+        self.stage = (2 * np.arange(n)[:, None] + np.arange(3)[None, :]).ravel()  # t, t+h/2, t+h
+        self.ref_steps = self.R9[:, self.stage]
+        self.ref_periods = self.R9[:, 0:2 * n:2 * self.n_sub]
+
+    def disturbance(self, disturbance):
+        """Joint disturbance at every stage time, (2n+1, 3), and its description."""
+        if callable(disturbance):
+            d = np.asarray(disturbance(self.t_half), float)
+            if d.shape != (len(self.t_half), 3) or not np.all(np.isfinite(d)):
+                raise ValueError("disturbance(t) must return finite torques of shape (N, 3)")
+            return d, "callable"
+        try:
+            scale = float(disturbance)
+        except (TypeError, ValueError):
+            raise ValueError(f"disturbance={disturbance!r}: give True/False, a scale or f(t)") from None
+        if not math.isfinite(scale):
+            raise ValueError(f"disturbance scale {disturbance!r} is not finite")
+        return disturbance_torque(self.t_half, scale), scale
+
+    def run(self, ctrl, model_params, disturbance=True, params=None, engine="compiled"):
+        """Run one closed loop; return a :class:`SimulationResult` (``complete`` False on divergence).
+
+        Parameters
+        ----------
+        ctrl : CTC, SMC or NNSMC
+        model_params : Params
+            The controllers' model (robot geometry, own inertia).
+        disturbance : bool, float or callable
+            As in :func:`simulate`.
+        params : Params, optional
+            The plant, if not ``robot.params``; it must keep the robot's geometry.
+        engine : {"compiled", "python"}
+        """
+        params = self.robot.params if params is None else params
+        for other, what in ((model_params, "model_params"), (params, "params")):
+            if not isinstance(other, Params):
+                raise ValueError(f"{what} must be a deltactl.Params")
+            differ = [k for k in GEOMETRY if getattr(other, k) != getattr(self.robot.params, k)]
+            if differ:
+                raise ValueError(f"{what} must share the robot's geometry; {', '.join(differ)} differ")
+        if engine not in ("compiled", "python"):
+            raise ValueError(f"engine={engine!r}: choose 'compiled' or 'python'")
+        d_half, dist_desc = self.disturbance(disturbance)
+        n, n_sub, h, lib = self.n, self.n_sub, self.h, self.robot.library
+        p, ph, g = params.as_vector(), model_params.as_vector(), ctrl.gains_vector()
+        ref = self.ref
+        X0 = np.concatenate([ref.theta[0], ref.dtheta[0], np.zeros(9)])
+        d_steps = d_half[self.stage].T
+
+        t0 = time.perf_counter()
+        if self.mode == "continuous":
+            if engine == "compiled":
+                Xs, us = _run_chunked(lambda m: _continuous_loop(lib, ctrl.name, m), n, X0,
+                                      [self.ref_steps, d_steps], [p, ph, g, h], [3, 3])
+                Xs, us = Xs.T, us.T
+            else:
+                step = lib[f"step_{ctrl.name}"]
+                Xs, us = np.empty((n, 15)), np.empty((n, 3))
+                X = X0
+                for k in range(n):
+                    X, u = step(X, self.ref_steps[:, 3 * k:3 * k + 3], d_steps[:, 3 * k:3 * k + 3],
+                                p, ph, g, h)
+                    Xs[k], us[k] = np.asarray(X).ravel(), np.asarray(u).ravel()
+            states = np.vstack([X0[:6], Xs[:, :6]])
+            # Torque at the last sample: the law at the final state.
+            Xend = np.concatenate([states[-1], Xs[-1, 6:]])
+            u_end = np.asarray(lib[f"control_{ctrl.name}"](Xend, self.R9[:, -1], _model(p, ph), g)[0]).ravel()
+        else:
+            n_per = n // n_sub
+            if engine == "compiled":
+                _, up, st = _run_chunked(lambda m: _sampled_loop(lib, ctrl.name, n_sub, m), n_per, X0,
+                                         [self.ref_periods, d_steps], [p, ph, g, h], [1, 3 * n_sub])
+                up, st = up.T, st.T
+            else:
+                period = _sampled_loop(lib, ctrl.name, n_sub, 1)
+                up, st = np.empty((n_per, 3)), np.empty((n, 6))
+                X = X0
+                w = 3 * n_sub
+                for k in range(n_per):
+                    X, u, s = period(X, self.ref_periods[:, k], d_steps[:, w * k:w * (k + 1)], p, ph, g, h)
+                    up[k], st[n_sub * k:n_sub * (k + 1)] = np.asarray(u).ravel(), np.asarray(s).T
+            us = np.repeat(up, n_sub, axis=0)
+            states = np.vstack([X0[:6], st])
+            u_end = us[-1]  # the torque held over the last period
+        wall = time.perf_counter() - t0
+        u_full = np.vstack([us, u_end])
+
+        # Divergence: the first non-finite state, or one where the loops cannot close.
+        finite = np.all(np.isfinite(states), axis=1)
+        th_safe = np.where(finite[:, None], states[:, :3], 0.0)
+        x_full = np.asarray(lib.mapped("fk", n + 1)(th_safe.T, p)).T
+        bad = ~(finite & np.all(np.isfinite(x_full), axis=1))
+        complete, message, last = True, "", n
+        if bad.any():
+            kb = int(np.argmax(bad))
+            complete, last = False, kb - 1
+            why = "non-finite state" if not finite[kb] else "left the workspace"
+            message = (f"simulation diverged at t = {kb * h:.4f} s ({why}); "
+                       f"the {kb} steps before it are kept")
+
+        idx = np.arange(0, last + 1, self.k_out)
+        res = SimulationResult(
+            t=idx * h, theta=states[idx, :3], dtheta=states[idx, 3:6], theta_d=ref.theta[2 * idx],
+            x=x_full[idx], x_d=ref.x[2 * idx], u=u_full[idx], metrics={}, complete=complete,
+            message=message,
+            options={
+                "controller": ctrl.name, "gains": ctrl.describe(), "duration": self.duration,
+                "mismatch": None, "disturbance": dist_desc, "h": h, "mode": self.mode,
+                "control_rate": self.control_rate if self.mode == "sampled" else None,
+                "output_rate": self.output_rate, "engine": engine,
+                "trajectory": self.trajectory.describe(),
+                "params": params.as_dict(), "model_params": model_params.as_dict(),
+            },
+        )
+        if len(idx):
+            res.metrics = compute_metrics(res.theta, res.theta_d, res.x, res.x_d, res.u, wall)
+        return res
+
+
+GEOMETRY = tuple(n for n in PARAM_NAMES if n not in INERTIAL_NAMES + ("damping",))
+
+
+def _model(p, ph):
+    """The controllers' parameter vector as the continuous step uses it (robot geometry)."""
+    out = np.array(p, float)
+    for i, name in enumerate(PARAM_NAMES):
+        if name in INERTIAL_NAMES + ("damping",):
+            out[i] = ph[i]
+    return out
