@@ -95,6 +95,10 @@ def _parser():
     c = sub.add_parser("compare", help="simulate all three controllers and compare them")
     c.add_argument("--out", default="results", help="results folder (default results)")
     _common(c)
+    from . import sweep
+
+    w = sub.add_parser("sweep", help="Monte-Carlo robustness sweep over model errors and disturbances")
+    sweep.add_arguments(w)
     return ap
 
 
@@ -167,7 +171,12 @@ def main(argv=None):
     """Entry point of the ``deltactl`` command; returns the exit code."""
     try:
         args = _parser().parse_args(argv)
-        _run(args)
+        if args.command == "sweep":
+            from . import sweep
+
+            sweep.run_cli(args)
+        else:
+            _run(args)
     except _UsageError as exc:
         print(f"deltactl: error: {exc}", file=sys.stderr)
         return 2

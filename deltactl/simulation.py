@@ -217,7 +217,9 @@ class Plan:
         self.control_rate, self.output_rate = float(control_rate), float(output_rate)
         self.n = n = _steps("duration", duration, h)
         self.k_out = _steps("output period 1/output_rate", 1.0 / output_rate, h)
-        self.n_sub = _steps("control period 1/control_rate", 1.0 / control_rate, h) if mode == "sampled" else 1
+        self.n_sub = 1
+        if mode == "sampled":
+            self.n_sub = _steps("control period 1/control_rate", 1.0 / control_rate, h)
         if n % self.n_sub:
             raise ValueError(f"duration={duration:g} s must be a whole number of control periods "
                              f"(1/control_rate = {1 / control_rate:g} s)")
