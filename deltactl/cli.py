@@ -1,7 +1,7 @@
 """The ``deltactl`` command line: ``simulate`` one controller, ``compare`` all three.
 
-Errors print one line on stderr and exit with code 2 (bad input) or 1 (a
-problem with the generated model); Ctrl-C exits with 130.  Results folders are
+Errors print one line on stderr and exit with code 2 (bad input, or a missing,
+stale or broken generated model); Ctrl-C exits with 130.  Results folders are
 written whole or not at all.
 """
 
@@ -180,12 +180,9 @@ def main(argv=None):
     except _UsageError as exc:
         print(f"deltactl: error: {exc}", file=sys.stderr)
         return 2
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, GeneratedCodeError) as exc:
         print(f"deltactl: error: {exc}", file=sys.stderr)
         return 2
-    except GeneratedCodeError as exc:
-        print(f"deltactl: error: {exc}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
         return 130
     return 0

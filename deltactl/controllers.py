@@ -27,12 +27,18 @@ import math
 
 import numpy as np
 
-__all__ = ["CTC", "SMC", "NNSMC", "CONTROLLERS", "make_controller", "DEFAULT_ARCTAN_C"]
+__all__ = ["CTC", "SMC", "NNSMC", "CONTROLLERS", "make_controller", "DEFAULT_ARCTAN_C", "MAX_H_LAMBDA"]
 
-#: Default c of the smooth switching (2/pi) atan(c s): c >> 1 in s (rad/s),
-#: small enough that the continuous-mode RK4 at h = 0.1 ms stays stable and
-#: accurate (the loop's fastest rate is about Ks c (2/pi) / M ~ 2e4 1/s).
-DEFAULT_ARCTAN_C = 100.0
+#: Default c (s/rad) of the smooth switching (2/pi) atan(c s).  Near s = 0 the
+#: term is a damping gain Ks c (2/pi), so the loop's fastest rate is about
+#: lambda = Ks c (2/pi) / min eig(M_theta) (~1.6e4 1/s for the paper's gains and
+#: c = 20); RK4 is stable for h lambda < 2.78.  c = 20 keeps h lambda ~ 1.6 at
+#: h = 0.1 ms and agrees with CVODES to ~3e-10 rad; c = 50 already chatters
+#: numerically (2e-5 rad off), c = 100 by 3e-4 rad.  See ``check_stiffness``.
+DEFAULT_ARCTAN_C = 20.0
+
+#: Largest h * lambda accepted for the arctan SMC (RK4's real-axis limit is 2.78).
+MAX_H_LAMBDA = 2.5
 
 
 def _diag3(name, v, positive=True):
@@ -111,6 +117,22 @@ class SMC:
     def describe(self):
         return {"Lambda": self.Lambda.tolist(), "Kpd": self.Kpd.tolist(), "Ks": self.Ks.tolist(),
                 "switching": self.switching, "c": self.c}
+
+    def check_stiffness(self, h, min_mass_eig):
+        """Refuse an arctan switching too stiff for an explicit RK4 step ``h`` (s).
+
+        Raises
+        ------
+        ValueError
+            If ``h * Ks c (2/pi) / min_mass_eig`` exceeds :data:`MAX_H_LAMBDA`.
+        """
+        if self.switching != "arctan":
+            return
+        hl = h * float(np.max(self.Ks)) * self.c * (2 / math.pi) / min_mass_eig
+        if hl > MAX_H_LAMBDA:
+            c_max = MAX_H_LAMBDA * min_mass_eig / (h * float(np.max(self.Ks)) * 2 / math.pi)
+            raise ValueError(f"arctan switching c={self.c:g} is too stiff for RK4 with h={h:g} s "
+                             f"(h*lambda = {hl:.2g} > {MAX_H_LAMBDA}); use c <= {c_max:.3g} or a smaller h")
 
 
 @dataclasses.dataclass

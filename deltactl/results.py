@@ -44,6 +44,8 @@ def check_out_dir(out, force):
     parent = out if out.is_dir() else out.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"cannot write results to {out}: {parent} is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"cannot write results to {out}: {parent} is not writable")
 

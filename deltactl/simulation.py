@@ -233,6 +233,13 @@ class Plan:
         self.ref_steps = self.R9[:, self.stage]
         self.ref_periods = self.R9[:, 0:2 * n:2 * self.n_sub]
 
+    def _min_mass_eig(self, params):
+        """Smallest eigenvalue of the plant's M_theta along the reference (kg m^2)."""
+        th = self.ref.theta[:: max(1, len(self.ref.theta) // 200)]
+        M = np.asarray(self.robot.library.mapped("mass_matrix", len(th))(th.T, params.as_vector()))
+        M = M.reshape(3, len(th), 3).transpose(1, 0, 2)
+        return float(np.min(np.linalg.eigvalsh(M)))
+
     def disturbance(self, disturbance):
         """Joint disturbance at every stage time, (2n+1, 3), and its description."""
         if callable(disturbance):
@@ -272,6 +279,8 @@ class Plan:
         if engine not in ("compiled", "python"):
             raise ValueError(f"engine={engine!r}: choose 'compiled' or 'python'")
         d_half, dist_desc = self.disturbance(disturbance)
+        if hasattr(ctrl, "check_stiffness"):
+            ctrl.check_stiffness(self.h, self._min_mass_eig(params))
         n, n_sub, h, lib = self.n, self.n_sub, self.h, self.robot.library
         p, ph, g = params.as_vector(), model_params.as_vector(), ctrl.gains_vector()
         ref = self.ref
@@ -316,8 +325,8 @@ class Plan:
         wall = time.perf_counter() - t0
         u_full = np.vstack([us, u_end])
 
-        # Divergence: the first non-finite state, or one where the loops cannot close.
-        finite = np.all(np.isfinite(states), axis=1)
+        # Divergence: the first non-finite state or torque, or a state where the loops cannot close.
+        finite = np.all(np.isfinite(states), axis=1) & np.all(np.isfinite(u_full), axis=1)
         th_safe = np.where(finite[:, None], states[:, :3], 0.0)
         x_full = np.asarray(lib.mapped("fk", n + 1)(th_safe.T, p)).T
         bad = ~(finite & np.all(np.isfinite(x_full), axis=1))
@@ -325,7 +334,7 @@ class Plan:
         if bad.any():
             kb = int(np.argmax(bad))
             complete, last = False, kb - 1
-            why = "non-finite state" if not finite[kb] else "left the workspace"
+            why = "non-finite state or torque" if not finite[kb] else "left the workspace"
             message = (f"simulation diverged at t = {kb * h:.4f} s ({why}); "
                        f"the {kb} steps before it are kept")
 
