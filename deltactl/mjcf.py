@@ -101,7 +101,7 @@ def _f(v):
     return " ".join(repr(float(x)) for x in np.ravel(v))
 
 
-def mjcf_xml(params=None, *, timestep=1e-4, axial_inertia=1e-12,
+def mjcf_xml(params=None, *, timestep=1e-4, axial_inertia=1e-9,
              solref=(-1e8, -2e4), solimp=(0.9999, 0.9999, 0.001, 0.5, 2.0),
              tolerance=1e-15, iterations=50):
     """The MJCF XML of the Delta robot of ``params``.

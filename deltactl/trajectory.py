@@ -219,14 +219,14 @@ def joint_reference(robot, trajectory, t):
     n = len(t)
     th, dth, ddth, sing = (np.asarray(o).T for o in robot.library.mapped("joint_reference", n)(
         x.T, dx.T, ddx.T, robot.params.as_vector()))
+    # Report whichever comes first: leaving the workspace or nearing a singularity.
     bad = ~np.all(np.isfinite(th), axis=1)
-    if bad.any():
-        k = int(np.argmax(bad))
-        raise ValueError(f"trajectory leaves the workspace at t = {t[k]:.4f} s "
-                         f"(x = {tuple(round(float(v), 4) for v in x[k])} m)")
-    low = np.min(sing, axis=1) < SINGULARITY_THRESHOLD
-    if low.any():
-        k = int(np.argmax(low))
-        raise ValueError(f"trajectory passes within {SINGULARITY_THRESHOLD} of a singularity at "
-                         f"t = {t[k]:.4f} s (x = {tuple(round(float(v), 4) for v in x[k])} m)")
+    low = np.min(np.where(np.isfinite(sing), sing, np.inf), axis=1) < SINGULARITY_THRESHOLD
+    k_out = int(np.argmax(bad)) if bad.any() else n
+    k_low = int(np.argmax(low)) if low.any() else n
+    where = lambda k: f"t = {t[k]:.4f} s (x = {tuple(round(float(v), 4) for v in x[k])} m)"  # noqa: E731
+    if k_low < k_out:
+        raise ValueError(f"trajectory passes within {SINGULARITY_THRESHOLD} of a singularity at {where(k_low)}")
+    if k_out < n:
+        raise ValueError(f"trajectory leaves the workspace at {where(k_out)}")
     return JointReference(t, x, dx, ddx, th, dth, ddth)
