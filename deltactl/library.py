@@ -2,8 +2,9 @@
 
 The generated C (``generated/``, committed) is compiled on first use into a cache
 (``$DELTACTL_CACHE_DIR``, else ``$XDG_CACHE_HOME/deltactl``, else
-``~/.cache/deltactl``), keyed by the C file's hash, and rebuilt when missing or
-older than the C.  In a checkout, a manifest whose source hash does not match
+``~/.cache/deltactl``).  A build is named by the SHA-256 of the C file it came
+from, so a library older than the current C is never used (and a fresh install
+or checkout of the same C reuses the build); it is rebuilt when missing.  In a checkout, a manifest whose source hash does not match
 ``derive/`` is refused.  ``$DELTACTL_GENERATED_DIR`` points at another generated
 folder (used by the tests).
 """
@@ -76,7 +77,7 @@ def build_shared_library(c_file, out_dir=None):
     digest = hashlib.sha256(c_file.read_bytes()).hexdigest()[:16]
     out_dir = Path(out_dir) if out_dir else _cache_dir()
     lib = out_dir / f"lib{c_file.stem}-{digest}.so"
-    if lib.exists() and lib.stat().st_mtime >= c_file.stat().st_mtime:
+    if lib.exists():  # keyed by the C file's content: a changed C never reuses an old build
         return lib
     cc = _compiler()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -114,8 +115,8 @@ class Library:
         try:
             self.manifest = json.loads(man_file.read_text())
             name = self.manifest["library"]
-            functions = self.manifest["functions"]
-        except (ValueError, KeyError) as exc:
+            functions = dict(self.manifest["functions"])
+        except (ValueError, KeyError, TypeError) as exc:
             raise GeneratedCodeError(f"{man_file} is corrupted ({exc}); run `make derive`") from None
         if derive is not None and self.manifest.get("source_hash") != source_hash(derive):
             raise GeneratedCodeError(

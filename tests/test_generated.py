@@ -1,0 +1,168 @@
+"""The compiled C model equals the CasADi symbolic model it was generated from; manifest and header agree."""
+
+import re
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from deltactl import Params
+from deltactl._sources import source_hash
+from deltactl.params import PARAM_NAMES
+from derive.closed_loop import GAIN_NAMES, build_closed_loop
+from derive.model import build_functions
+
+ROOT = Path(__file__).resolve().parent.parent
+N_SAMPLES = 20
+
+
+@pytest.fixture(scope="module")
+def symbolic():
+    """Every exported function, rebuilt symbolically from ``derive`` (SX functions)."""
+    funcs = build_functions()
+    funcs.update(build_closed_loop())
+    return {n: f for n, f in funcs.items() if not n.startswith("_")}
+
+
+@pytest.fixture(scope="module")
+def manifest(robot):
+    return robot.library.manifest
+
+
+@pytest.fixture(scope="module")
+def inputs(robot, reachable):
+    """Column-stacked random inputs by input name: {name: (rows, cols * N_SAMPLES) array}."""
+    rng = np.random.default_rng(777)
+    n = N_SAMPLES
+    theta = reachable(robot, rng, n)
+    dtheta = rng.normal(0.0, 2.0, (n, 3))
+    theta_d = reachable(robot, rng, 3 * n).reshape(n, 3, 3)  # three reference samples per state
+    p = Params.paper().as_vector()
+    p_hat = Params.paper().scaled(1.3).as_vector()
+    p_hat[PARAM_NAMES.index("damping")] = 0.3
+
+    def ref(k):
+        return np.concatenate([theta_d[:, k], rng.normal(0, 1, (n, 3)), rng.normal(0, 5, (n, 3))], axis=1)
+
+    ins = {
+        "theta": theta.T,
+        "dtheta": dtheta.T,
+        "ddtheta": rng.normal(0.0, 5.0, (3, n)),
+        "u": rng.normal(0.0, 5.0, (3, n)),
+        "x": robot.fk(reachable(robot, rng, n)).T,
+        "dx": rng.normal(0.0, 1.0, (3, n)),
+        "ddx": rng.normal(0.0, 5.0, (3, n)),
+        "p": np.tile(p[:, None], (1, n)),
+        "p_hat": np.tile(p_hat[:, None], (1, n)),
+        "q": robot.full_coordinates(theta).T,
+        "dq": robot.full_velocity(theta, dtheta).T,
+        "X": np.concatenate([theta, dtheta, rng.normal(0.0, 0.5, (n, 9))], axis=1).T,
+        "state": np.concatenate([theta, dtheta], axis=1).T,
+        "h": np.full((1, n), 1e-4),
+        "d": rng.normal(0.0, 1.0, (3, 3 * n)),
+        ("ref", 1): ref(0).T,
+        ("ref", 3): np.stack([ref(0), ref(1), ref(2)], axis=2).transpose(1, 0, 2).reshape(9, 3 * n),
+    }
+    for c, names in GAIN_NAMES.items():
+        g = rng.uniform(0.5, 30.0, (len(names), n))
+        if c == "smc":  # c > 0: smooth switching; c <= 0: sgn(s); both branches
+            g[-1] = np.where(np.arange(n) % 2 == 0, 0.0, 5.0)
+        if c == "nnsmc":
+            g[-1] = rng.uniform(0.5, 2.0, n)
+        ins[("gains", len(names))] = g
+    return ins
+
+
+def _args(f, inputs):
+    out = []
+    for i in range(f.n_in()):
+        name, (rows, cols) = f.name_in(i), f.size_in(i)
+        key = (name, rows) if (name, rows) in inputs else (name, cols) if (name, cols) in inputs else name
+        assert key in inputs, f"{f.name()}: no test input for {name!r}; add one to the `inputs` fixture"
+        a = inputs[key]
+        assert a.shape == (rows, cols * N_SAMPLES), (f.name(), name, a.shape)
+        out.append(a)
+    return out
+
+
+def _eval(f, args):
+    res = f.map(N_SAMPLES)(*args)
+    return [np.asarray(r, float) for r in (res if isinstance(res, (tuple, list)) else [res])]
+
+
+def test_every_manifest_function_is_rebuilt(symbolic, manifest):
+    assert list(manifest["functions"]) == list(symbolic)
+
+
+def test_compiled_equals_symbolic(robot, symbolic, inputs):
+    worst = {}
+    for name, f in symbolic.items():
+        args = _args(f, inputs)
+        want = _eval(f, args)
+        got = _eval(robot.library[name], args)
+        assert len(got) == len(want) == f.n_out()
+        for k, (g, w) in enumerate(zip(got, want)):
+            assert np.all(np.isfinite(w)), f"{name} output {k} not finite at the test inputs"
+            assert g.shape == w.shape
+            err = np.max(np.abs(g - w)) / np.max(np.abs(w)) if np.any(w) else np.max(np.abs(g))
+            worst[f"{name}[{k}]"] = err
+    bad = {k: v for k, v in worst.items() if not v <= 1e-12}
+    assert not bad, f"compiled vs symbolic, relative error > 1e-12: {bad}"
+
+
+def test_test_inputs_exercise_outputs(robot, symbolic, inputs):
+    """Guard the comparison above: outputs vary across samples (the inputs are not degenerate)."""
+    for name in ("forward_dynamics", "mass_matrix", "step_nnsmc", "control_smc", "plant_step"):
+        f = symbolic[name]
+        (out, *_) = _eval(f, _args(f, inputs))
+        cols = out.reshape(out.shape[0], N_SAMPLES, -1)
+        assert np.max(np.ptp(cols, axis=1)) > 1e-3, name
+
+
+def test_manifest_check_values_come_from_the_symbolic_model(symbolic, manifest):
+    for name, f in symbolic.items():
+        entry = manifest["functions"][name]
+        ins = [np.reshape(v, f.size_in(i), order="F") for i, v in enumerate(entry["check"]["inputs"])]
+        res = f(*ins)
+        res = res if isinstance(res, (tuple, list)) else [res]
+        for r, want in zip(res, entry["check"]["outputs"]):
+            got = np.asarray(r, float).ravel(order="F")
+            want = np.asarray(want)
+            assert np.max(np.abs(got - want)) <= 1e-12 * max(np.max(np.abs(want)), 1e-300), name
+
+
+def test_manifest_metadata(manifest):
+    assert manifest["casadi_version"] == ca.__version__
+    assert re.fullmatch(r"\d+\.\d+(\.\d+)?\S*", manifest["sympy_version"])
+    assert manifest["source_hash"] == source_hash(ROOT / "derive")
+    assert re.fullmatch(r"[0-9a-f]{64}", manifest["source_hash"])
+    assert tuple(manifest["parameters"]) == PARAM_NAMES
+    assert manifest["gains"] == GAIN_NAMES
+
+
+def test_manifest_shapes_and_instruction_counts(symbolic, manifest):
+    for name, f in symbolic.items():
+        entry = manifest["functions"][name]
+        assert [s["name"] for s in entry["inputs"]] == f.name_in()
+        assert [list(f.size_in(i)) for i in range(f.n_in())] == [s["shape"] for s in entry["inputs"]]
+        assert [s["name"] for s in entry["outputs"]] == f.name_out()
+        assert [list(f.size_out(i)) for i in range(f.n_out())] == [s["shape"] for s in entry["outputs"]]
+        assert entry["n_instructions"] == f.n_instructions(), name
+    assert manifest["functions"]["forward_dynamics"]["n_instructions"] < 8000
+
+
+def test_library_reports_instruction_counts(robot, manifest):
+    for name, entry in manifest["functions"].items():
+        assert robot.library.n_instructions(name) == entry["n_instructions"]
+        assert name in robot.library
+
+
+def test_header_documents_functions_and_parameters(manifest):
+    header = (ROOT / "generated" / "deltactl_model.h").read_text()
+    order = ", ".join(f"p[{i}] = {n}" for i, n in enumerate(PARAM_NAMES))
+    assert order in header
+    for name in manifest["functions"]:
+        assert re.search(rf"^int {name}\(const casadi_real\*\* arg, casadi_real\*\* res,", header, re.M), name
+        assert re.search(rf"^ \*   {name}\(", header, re.M), f"{name} missing from the header comment"
+        assert f"int {name}_work(" in header
