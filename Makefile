@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: study derive test bench lint clean example
+.PHONY: study derive test bench tables lint clean example
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,7 +24,10 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 bench: $(STAMP)
-	$(PY) bench/run.py
+	cd bench && ../$(PY) run.py
+
+tables: $(STAMP)
+	cd bench && ../$(PY) tables.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check derive deltactl tests bench
