@@ -74,25 +74,40 @@ class SimulationDiverged(RuntimeError):
         self.result = result
 
 
-#: Steps chained by one compiled ``mapaccum`` call; a horizon runs as a few such
-#: calls (building one mapaccum costs time growing with its length, so chunks of
-#: this size are built once and reused for any duration).
+#: RK4 steps per compiled call: a horizon runs as a few calls of a cached
+#: ``mapaccum`` (building one costs time growing with its length, so chunks of
+#: about this size are built once and reused for any duration).
 CHUNK = 1000
 
 
-@functools.lru_cache(maxsize=32)
-def _continuous_loop(library, controller, n):
-    return library[f"step_{controller}"].mapaccum(f"loop_{controller}_{n}", n)
+@functools.lru_cache(maxsize=64)
+def _block_loop(library, controller, k, n_blocks):
+    """``n_blocks`` blocks of ``k`` continuous-mode RK4 steps, chained.
+
+    Each block returns only the state after it and the torque at its start: the
+    output samples.  Data crossing between Python and CasADi costs more than the
+    arithmetic of a step, so nothing per step leaves the compiled loop.
+    """
+    step = library[f"step_{controller}"]
+    if k == 1:
+        return step.mapaccum(f"loop_{controller}_{n_blocks}", n_blocks)
+    inner = step.mapaccum(f"steps_{controller}_{k}", k)
+    X, R, D = ca.MX.sym("X", 15), ca.MX.sym("ref", 9, 3 * k), ca.MX.sym("d", 3, 3 * k)
+    p, ph = ca.MX.sym("p", len(PARAM_NAMES)), ca.MX.sym("p_hat", len(PARAM_NAMES))
+    g, h = ca.MX.sym("gains", step.size1_in(5)), ca.MX.sym("h")
+    Xo, uo = inner(X, R, D, p, ph, g, h)
+    block = ca.Function(f"block_{controller}_{k}", [X, R, D, p, ph, g, h], [Xo[:, -1], uo[:, 0]])
+    return block.mapaccum(f"blocks_{controller}_{k}_{n_blocks}", n_blocks)
 
 
-def _run_chunked(loop_of, n, X0, per_step, fixed, width):
-    """Chain ``n`` steps in chunks of ``CHUNK``; ``per_step`` inputs hold ``width`` columns a step.
+def _run_chunked(loop_of, n, X0, per_step, fixed, width, chunk):
+    """Chain ``n`` loop iterations in chunks of ``chunk``; ``per_step`` inputs hold ``width`` columns each.
 
-    Returns the concatenated outputs (columns: one block per step).
+    Returns the concatenated outputs (numpy, one column per iteration).
     """
     outs, X, k = [], X0, 0
     while k < n:
-        m = min(CHUNK, n - k)
+        m = min(chunk, n - k)
         res = loop_of(m)(X, *[a[:, k * w:(k + m) * w] for a, w in zip(per_step, width)], *fixed)
         res = [np.asarray(r) for r in res]
         X = res[0][:, -1]
@@ -181,13 +196,31 @@ def simulate(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *
     ctrl = make_controller(controller, **gains)
     if model_params is None:
         model_params = robot.params.scaled(mismatch)
-    plan = Plan(robot, duration=duration, trajectory=trajectory, h=h, mode=mode,
-                control_rate=control_rate, output_rate=output_rate)
+    plan = _plan(robot, duration, trajectory, h, mode, control_rate, output_rate)
     res = plan.run(ctrl, model_params, disturbance=disturbance, engine=engine)
     res.options["mismatch"] = mismatch
     if not res.complete:
         raise SimulationDiverged(res.message, res)
     return res
+
+
+def _plan(robot, duration, trajectory, h, mode, control_rate, output_rate):
+    """A :class:`Plan`, reused across calls for the default trajectory (the paper's circle)."""
+    if trajectory is not None:
+        return Plan(robot, duration=duration, trajectory=trajectory, h=h, mode=mode,
+                    control_rate=control_rate, output_rate=output_rate)
+    key = (id(robot), robot.params, duration, h, mode, control_rate, output_rate)
+    plan = _PLANS.get(key)
+    if plan is None or plan.robot is not robot:
+        plan = Plan(robot, duration=duration, h=h, mode=mode, control_rate=control_rate,
+                    output_rate=output_rate)
+        if len(_PLANS) >= 8:
+            _PLANS.pop(next(iter(_PLANS)))
+        _PLANS[key] = plan
+    return plan
+
+
+_PLANS = {}
 
 
 class Plan:
@@ -223,6 +256,9 @@ class Plan:
         if n % self.n_sub:
             raise ValueError(f"duration={duration:g} s must be a whole number of control periods "
                              f"(1/control_rate = {1 / control_rate:g} s)")
+        if n % self.k_out:
+            raise ValueError(f"duration={duration:g} s must be a whole number of output periods "
+                             f"(1/output_rate = {1 / output_rate:g} s)")
         traj = trajectory if trajectory is not None else PaperCircle()
         self.trajectory = traj if isinstance(traj, Trajectory) else CallableTrajectory(traj)
         # Reference at every RK4 stage time t_j = j h/2.
@@ -232,6 +268,12 @@ class Plan:
         self.stage = (2 * np.arange(n)[:, None] + np.arange(3)[None, :]).ravel()  # t, t+h/2, t+h
         self.ref_steps = self.R9[:, self.stage]
         self.ref_periods = self.R9[:, 0:2 * n:2 * self.n_sub]
+        self._dm = {}  # inputs converted to CasADi once per plan, reused by every run
+
+    def _as_dm(self, key, array):
+        if key not in self._dm:
+            self._dm[key] = ca.DM(array)
+        return self._dm[key]
 
     def _min_mass_eig(self, params):
         """Smallest eigenvalue of the plant's M_theta along the reference (kg m^2)."""
@@ -281,17 +323,24 @@ class Plan:
         d_half, dist_desc = self.disturbance(disturbance)
         if hasattr(ctrl, "check_stiffness"):
             ctrl.check_stiffness(self.h, self._min_mass_eig(params))
-        n, n_sub, h, lib = self.n, self.n_sub, self.h, self.robot.library
+        n, n_sub, k_out, h, lib = self.n, self.n_sub, self.k_out, self.h, self.robot.library
         p, ph, g = params.as_vector(), model_params.as_vector(), ctrl.gains_vector()
         ref = self.ref
         X0 = np.concatenate([ref.theta[0], ref.dtheta[0], np.zeros(9)])
         d_steps = d_half[self.stage].T
+        if engine == "compiled":  # the paper's disturbance is a scale times one cached array
+            if dist_desc == "callable":
+                d_dm = ca.DM(d_steps)
+            else:
+                d_dm = self._as_dm("d_unit", disturbance_torque(self.t_half)[self.stage].T) * dist_desc
+        n_out = n // k_out
 
         t0 = time.perf_counter()
         if self.mode == "continuous":
             if engine == "compiled":
-                Xs, us = _run_chunked(lambda m: _continuous_loop(lib, ctrl.name, m), n, X0,
-                                      [self.ref_steps, d_steps], [p, ph, g, h], [3, 3])
+                Xs, us = _run_chunked(lambda m: _block_loop(lib, ctrl.name, k_out, m), n_out, X0,
+                                      [self._as_dm("ref_steps", self.ref_steps), d_dm], [p, ph, g, h],
+                                      [3 * k_out, 3 * k_out], max(1, CHUNK // k_out))
                 Xs, us = Xs.T, us.T
             else:
                 step = lib[f"step_{ctrl.name}"]
@@ -301,6 +350,7 @@ class Plan:
                     X, u = step(X, self.ref_steps[:, 3 * k:3 * k + 3], d_steps[:, 3 * k:3 * k + 3],
                                 p, ph, g, h)
                     Xs[k], us[k] = np.asarray(X).ravel(), np.asarray(u).ravel()
+                Xs, us = Xs[k_out - 1::k_out], us[::k_out]
             states = np.vstack([X0[:6], Xs[:, :6]])
             # Torque at the last sample: the law at the final state.
             Xend = np.concatenate([states[-1], Xs[-1, 6:]])
@@ -309,7 +359,8 @@ class Plan:
             n_per = n // n_sub
             if engine == "compiled":
                 _, up, st = _run_chunked(lambda m: _sampled_loop(lib, ctrl.name, n_sub, m), n_per, X0,
-                                         [self.ref_periods, d_steps], [p, ph, g, h], [1, 3 * n_sub])
+                                         [self._as_dm("ref_periods", self.ref_periods), d_dm], [p, ph, g, h],
+                                         [1, 3 * n_sub], max(1, CHUNK // n_sub))
                 up, st = up.T, st.T
             else:
                 period = _sampled_loop(lib, ctrl.name, n_sub, 1)
@@ -319,29 +370,31 @@ class Plan:
                 for k in range(n_per):
                     X, u, s = period(X, self.ref_periods[:, k], d_steps[:, w * k:w * (k + 1)], p, ph, g, h)
                     up[k], st[n_sub * k:n_sub * (k + 1)] = np.asarray(u).ravel(), np.asarray(s).T
-            us = np.repeat(up, n_sub, axis=0)
-            states = np.vstack([X0[:6], st])
-            u_end = us[-1]  # the torque held over the last period
+            us = np.repeat(up, n_sub, axis=0)[::k_out]
+            states = np.vstack([X0[:6], st[k_out - 1::k_out]])
+            u_end = up[-1]  # the torque held over the last period
         wall = time.perf_counter() - t0
-        u_full = np.vstack([us, u_end])
+        u_out = np.vstack([us, u_end])
 
-        # Divergence: the first non-finite state or torque, or a state where the loops cannot close.
-        finite = np.all(np.isfinite(states), axis=1) & np.all(np.isfinite(u_full), axis=1)
+        # Divergence: the first non-finite output sample (state or torque), or one where
+        # the loops cannot close; the samples before it are kept.
+        finite = np.all(np.isfinite(states), axis=1) & np.all(np.isfinite(u_out), axis=1)
         th_safe = np.where(finite[:, None], states[:, :3], 0.0)
-        x_full = np.asarray(lib.mapped("fk", n + 1)(th_safe.T, p)).T
-        bad = ~(finite & np.all(np.isfinite(x_full), axis=1))
-        complete, message, last = True, "", n
+        x_out = np.asarray(lib.mapped("fk", n_out + 1)(th_safe.T, p)).T
+        bad = ~(finite & np.all(np.isfinite(x_out), axis=1))
+        complete, message, last = True, "", n_out
         if bad.any():
             kb = int(np.argmax(bad))
             complete, last = False, kb - 1
             why = "non-finite state or torque" if not finite[kb] else "left the workspace"
-            message = (f"simulation diverged at t = {kb * h:.4f} s ({why}); "
-                       f"the {kb} steps before it are kept")
+            message = (f"simulation diverged at t = {kb * k_out * h:.4f} s ({why}); "
+                       f"the {kb} samples before it are kept")
 
-        idx = np.arange(0, last + 1, self.k_out)
+        idx = np.arange(0, last + 1)
+        full = idx * k_out  # the samples' step indices
         res = SimulationResult(
-            t=idx * h, theta=states[idx, :3], dtheta=states[idx, 3:6], theta_d=ref.theta[2 * idx],
-            x=x_full[idx], x_d=ref.x[2 * idx], u=u_full[idx], metrics={}, complete=complete,
+            t=full * h, theta=states[idx, :3], dtheta=states[idx, 3:6], theta_d=ref.theta[2 * full],
+            x=x_out[idx], x_d=ref.x[2 * full], u=u_out[idx], metrics={}, complete=complete,
             message=message,
             options={
                 "controller": ctrl.name, "gains": ctrl.describe(), "duration": self.duration,

@@ -139,7 +139,8 @@ def run_batch(config, indices):
     ----------
     config : dict
         ``controllers`` (names), ``mass_mismatch``, ``disturbance_scale``,
-        ``payload`` (ranges), ``seed``, ``duration`` (s) and ``h`` (s).
+        ``payload`` (ranges), ``seed``, ``duration`` (s) and ``h`` (s); optionally
+        ``source_hash``, the compiled model the rows must come from.
     indices : sequence of int
         Sample indices.
 
@@ -151,6 +152,11 @@ def run_batch(config, indices):
         ``diverged_at_s`` None for a complete run).
     """
     plan = _plan(config["duration"], config["h"])
+    want = config.get("source_hash")
+    have = plan.robot.library.manifest.get("source_hash")
+    if want is not None and have != want:
+        raise ValueError(f"this worker's compiled model (source hash {str(have)[:12]}) is not the one the "
+                         f"sweep was started with ({want[:12]}); install the same deltactl on every worker")
     base = plan.robot.params
     ctrls = [make_controller(name) for name in config["controllers"]]
     rows = []
@@ -328,11 +334,11 @@ def _parse_line(line, controllers):
     return sample, cells[1]
 
 
-def _load_rows(csv_path, controllers, samples):
+def _load_rows(csv_path, controllers, samples, write):
     """Lines of the samples already done (every controller present), keyed by sample.
 
     Partial, malformed or duplicated rows and samples missing a controller are
-    dropped; if any were, the file is rewritten (atomically) without them.
+    dropped; if any were (and ``write``), the file is rewritten atomically without them.
     """
     text = csv_path.read_text()
     lines = text.split("\n")
@@ -357,24 +363,27 @@ def _load_rows(csv_path, controllers, samples):
             done[i] = [rows[c] for c in controllers]
         else:
             clean = False
-    if not clean:
+    if write and not clean:
         _atomic_write(csv_path, _HEADER + "\n" + "".join(
             line + "\n" for i in sorted(done) for line in done[i]))
     return done
 
 
-def _prepare_out(out, record):
-    """Create or check ``out`` for the sweep ``record``; return the samples already done."""
+def _prepare_out(out, record, write):
+    """Check ``out`` for the sweep ``record`` (and, if ``write``, create it); return the samples done.
+
+    The check (``write`` False) creates nothing, so a refused sweep leaves no files.
+    """
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"cannot write the sweep to {out}: it is a file, not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"cannot create {out}: {exc.strerror or exc}") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise ValueError(f"cannot write the sweep to {out}: the folder is not writable")
+    parent = out
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"cannot write the sweep to {out}: {parent} is not writable")
     meta, csv_path = out / "sweep.json", out / "samples.csv"
+    rewrite_meta = not meta.exists()
     if meta.exists():
         try:
             old = json.loads(meta.read_text())
@@ -389,18 +398,23 @@ def _prepare_out(out, record):
             raise ValueError(f"{out} holds a sweep with other options ({what}); rerun with the same "
                              "options to resume, or choose another --out")
         if record["samples"] < old_samples:
-            raise ValueError(f"{out} holds a sweep of {old_samples} samples; --samples "
-                             f"{record['samples']} would not cover it (give >= {old_samples} or another --out)")
-        if record["samples"] != old_samples:
+            raise ValueError(f"{out} holds a sweep of {old_samples} samples; --samples {record['samples']} "
+                             f"would not cover it (give >= {old_samples} or another --out)")
+        rewrite_meta = record["samples"] != old_samples
+    elif csv_path.exists():
+        raise ValueError(f"{out} holds samples.csv but no sweep.json; choose another --out")
+    if write:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(f"cannot create {out}: {exc.strerror or exc}") from None
+        if rewrite_meta:
             _atomic_write(meta, json.dumps(record, indent=2) + "\n")
-    else:
-        if csv_path.exists():
-            raise ValueError(f"{out} holds samples.csv but no sweep.json; choose another --out")
-        _atomic_write(meta, json.dumps(record, indent=2) + "\n")
+        if not csv_path.exists():
+            _atomic_write(csv_path, _HEADER + "\n")
     if not csv_path.exists():
-        _atomic_write(csv_path, _HEADER + "\n")
         return {}
-    return _load_rows(csv_path, record["controllers"], record["samples"])
+    return _load_rows(csv_path, record["controllers"], record["samples"], write)
 
 
 def _short(v):
@@ -419,12 +433,17 @@ def _dask_client(scheduler, workers):
         yield scheduler
         return
     if scheduler is None:
+        import logging
+
+        # No dashboard (it needs bokeh, and a fixed port may be taken); the workers log errors only,
+        # so that stopping a sweep early does not print the cancelled tasks.
         with LocalCluster(n_workers=workers or _cpu_count(), threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster, Client(cluster) as client:
+                          dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+                Client(cluster) as client:
             yield client
         return
     try:
-        client = Client(scheduler, timeout="20s")
+        client = Client(scheduler, timeout="10s")
     except (OSError, TimeoutError) as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise ValueError(f"cannot connect to the Dask scheduler at {scheduler}: {first}") from None
@@ -508,7 +527,8 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
     -------
     dict
         ``out``, ``samples``, ``done`` (samples in samples.csv), ``new`` (run by
-        this call), ``complete``, ``elapsed_s``, ``files``, ``no_winner`` and
+        this call), ``complete``, ``elapsed_s`` (s, the whole call), ``run_s`` (s,
+        from the first batch sent to the last written), ``files``, ``no_winner`` and
         ``controllers``: per controller ``win_fraction``, ``diverged`` (count)
         and ``metrics`` (per metric ``median``, ``p5``, ``p95``, ``worst``,
         ``worst_sample``; ``inf`` stands for a diverged run).
@@ -549,38 +569,42 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
         "draws": "numpy.random.default_rng([seed, sample]): uniform factors of m1, m2, mP, I1, I2, "
                  "then the disturbance scale, then the payload (kg)",
     }
+    config["source_hash"] = record["source_hash"]
     out = Path(out)
-    done = _prepare_out(out, record)
+    done = _prepare_out(out, record, write=False)  # refuse a conflicting folder before any work
     csv_path = out / "samples.csv"
-    todo = [i for i in range(samples) if i not in done]
-
     new = 0
-    if todo and max_batches != 0:
-        with contextlib.ExitStack() as stack:
-            if scheduler == "serial":
-                slots = 1
-                size = batch_size or DEFAULT_BATCH_SIZE
-                results = ((b, run_batch(config, b)) for b in _batches(todo, size))
-            else:
-                client = stack.enter_context(_dask_client(scheduler, workers))
-                slots = max(1, sum(client.nthreads().values()))
-                size = batch_size or min(DEFAULT_BATCH_SIZE, max(1, -(-len(todo) // (4 * slots))))
-                results = _dask_batches(client, config, _batches(todo, size))
-                stack.callback(getattr(results, "close"))
-            from tqdm import tqdm
+    with contextlib.ExitStack() as stack:
+        run = max_batches != 0 and len(done) < samples
+        client = None
+        if run and scheduler != "serial":
+            client = stack.enter_context(_dask_client(scheduler, workers))
+        done = _prepare_out(out, record, write=True)
+        todo = [i for i in range(samples) if i not in done]
+        if client is None:
+            size = batch_size or DEFAULT_BATCH_SIZE
+            results = ((b, run_batch(config, b)) for b in _batches(todo, size))
+        else:
+            slots = max(1, sum(client.nthreads().values()))
+            size = batch_size or min(DEFAULT_BATCH_SIZE, max(1, -(-len(todo) // (4 * slots))))
+            results = _dask_batches(client, config, _batches(todo, size))
+        stack.callback(results.close)
+        from tqdm import tqdm
 
-            bar = stack.enter_context(tqdm(
-                total=samples, initial=len(done), unit="sample", desc="sweep", file=sys.stderr,
-                disable=None if progress else True, dynamic_ncols=True, smoothing=0.05))
-            for k, (batch, rows) in enumerate(results, 1):
-                lines = [_line(r) for r in rows]
-                _append(csv_path, lines)
-                for j, i in enumerate(batch):
-                    done[i] = lines[j * len(controllers):(j + 1) * len(controllers)]
-                new += len(batch)
-                bar.update(len(batch))
-                if max_batches is not None and k >= max_batches:
-                    break
+        bar = stack.enter_context(tqdm(
+            total=samples, initial=len(done), unit="sample", desc="sweep", file=sys.stderr,
+            disable=None if progress and todo and run else True, dynamic_ncols=True, smoothing=0.05))
+        t_run = time.perf_counter()
+        for k, (batch, rows) in enumerate(results if run else (), 1):
+            lines = [_line(r) for r in rows]
+            _append(csv_path, lines)
+            for j, i in enumerate(batch):
+                done[i] = lines[j * len(controllers):(j + 1) * len(controllers)]
+            new += len(batch)
+            bar.update(len(batch))
+            if max_batches is not None and k >= max_batches:
+                break
+        run_s = time.perf_counter() - t_run
 
     complete = len(done) == samples
     if complete:
@@ -589,7 +613,7 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
     summary = summarize(table, controllers)
     _write_summary(out, summary, table, record, complete)
     summary.update(out=str(out), samples=samples, done=len(done), new=new, complete=complete,
-                   elapsed_s=time.perf_counter() - t0,
+                   elapsed_s=time.perf_counter() - t0, run_s=run_s,
                    files=[str(out / f) for f in SWEEP_FILES])
     return summary
 
@@ -714,7 +738,8 @@ def _markdown(summary, record, complete):
     ]
     for name in names:
         e = summary["controllers"][name]
-        lines.append(f"| {LABELS.get(name, name)} | {e['win_fraction']:.3f} | {e['diverged']} of {e['runs']} |")
+        lines.append(f"| {LABELS.get(name, name)} | {e['win_fraction']:.3f} | "
+                     f"{e['diverged']} of {e['runs']} |")
     if summary["no_winner"]:
         lines += ["", f"{summary['no_winner']} samples have no winner (every controller diverged)."]
     for name in names:

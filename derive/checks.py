@@ -9,7 +9,8 @@ CasADi ``map`` (one call per check, no Python loop over the states):
 - the reduced model (eq. 2) equals the multiplier form (eq. 1) solved for
   ``ddq`` and ``lambda`` with ``Phi ddq = -dPhi/dt dq``;
 - loop closure ``|phi(q(theta))| <= 1e-12``;
-- the structured separation matrix equals ``[I; -Phi_z^-1 Phi_theta]``.
+- the structured separation matrix equals ``[I; -Phi_z^-1 Phi_theta]``, and its
+  structured rate equals the derivative of ``R(q)`` by automatic differentiation.
 """
 
 import casadi as ca
@@ -137,6 +138,14 @@ def run_checks(funcs, n=1000, seed=0):
     report["separation_matrix_rel_error"] = sep
     if not sep <= TOL_MULTIPLIER:
         failures.append(f"structured R != -Phi_z^-1 Phi_theta: relative error {sep:.3g}")
+
+    # 6. Structured dR/dt equals the derivative of R(q) by automatic differentiation.
+    (dR,) = _batch(funcs["_dR"], n, th, dth, P)
+    (dR_ad,) = _batch(funcs["_dR_ad"], n, q, dq, P)
+    rate = float(np.max(np.abs(dR - dR_ad)) / np.max(np.abs(dR_ad)))
+    report["separation_rate_rel_error"] = rate
+    if not rate <= TOL_MULTIPLIER:
+        failures.append(f"structured dR/dt != AD of R(q): relative error {rate:.3g}")
     return report, failures
 
 

@@ -59,7 +59,7 @@ def _law(name, m, th, dth, W, ref, gains):
     dth_r = ref[3:6] - Lam * e
     ddth_r = ref[6:9] - Lam * de
     # C_theta(theta, dtheta) dtheta_r without forming the matrix.
-    C_r = ca.mtimes(m.R.T, ca.mtimes(m.Mq, ca.mtimes(m.dR, dth_r))
+    C_r = ca.mtimes(m.R.T, ca.mtimes(m.Mq, m.dR_times(dth_r))
                     + ca.mtimes(m._C(m.q, m.dq, m.p), ca.mtimes(m.R, dth_r)))
     u_eq = ca.mtimes(m.M, ddth_r) + C_r + ca.mtimes(m.D, dth_r) + m.g - Kpd * s
     if name == "smc":

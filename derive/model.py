@@ -201,28 +201,78 @@ class _Builder:
         return ca.vertcat(ca.fmin(t1[0], ca.fmin(t1[1], t1[2])),
                           ca.fabs(ca.dot(u[0], ca.cross(u[1], u[2]))))
 
-    def separation_matrix(self, q):
-        """R(q) (12 x 3) with dq = R dtheta, from the structure of Phi_z."""
+    def leg_kinematics(self, q):
+        """Per-leg intermediates of the velocity loops at ``q``, shared by R and its rate.
+
+        Returns a dict: rod directions ``u``, elbow-path tangents ``a`` and their
+        theta-derivatives ``da``, the columns of ``A^-1`` times ``det A``
+        (``cols``), ``det``, the Jacobian ``J``, and each rod's chart basis: ``n1``
+        (d u/d psi1 = cos psi2 n1), ``t2`` (= d u/d psi2, unit), ``m`` and the
+        chart angle's ``cos psi2``, ``sin psi2``.
+        """
         P = self.P
-        u = [self.rod_direction(q, i) for i in range(3)]
-        a = []
-        for i in range(3):
-            er, _ = self.frames[i]
-            a.append(-ca.sin(q[i]) * er + ca.cos(q[i]) * self.z)
-        # J = A^-1 B, A rows u_i^T, B = diag(L1 u_i . a_i); A^-1 columns are cross products.
-        cols = [ca.cross(u[1], u[2]), ca.cross(u[2], u[0]), ca.cross(u[0], u[1])]
-        det = ca.dot(u[0], cols[0])
-        J = ca.horzcat(*[cols[i] * (P["L1"] * ca.dot(u[i], a[i]) / det) for i in range(3)])
-        rows = [ca.SX.eye(3)]
+        k = {"u": [], "a": [], "da": [], "n1": [], "t2": [], "m": [], "c2": [], "s2": []}
         for i in range(3):
             er, et = self.frames[i]
             p1, p2 = q[3 + 2 * i], q[4 + 2 * i]
-            du = J - P["L1"] * ca.mtimes(a[i], ca.DM.eye(3)[i, :])  # L2 * d(u_i)/d(theta)
-            t1 = (-ca.sin(p1) * er + ca.cos(p1) * self.z) / (ca.cos(p2) * P["L2"])
-            t2 = (-ca.sin(p2) * (ca.cos(p1) * er + ca.sin(p1) * self.z) + ca.cos(p2) * et) / P["L2"]
-            rows += [ca.mtimes(t1.T, du), ca.mtimes(t2.T, du)]
+            k["u"].append(self.rod_direction(q, i))
+            k["a"].append(-ca.sin(q[i]) * er + ca.cos(q[i]) * self.z)
+            k["da"].append(-ca.cos(q[i]) * er - ca.sin(q[i]) * self.z)
+            m = ca.cos(p1) * er + ca.sin(p1) * self.z
+            k["m"].append(m)
+            k["n1"].append(-ca.sin(p1) * er + ca.cos(p1) * self.z)
+            k["c2"].append(ca.cos(p2))
+            k["s2"].append(ca.sin(p2))
+            k["t2"].append(-ca.sin(p2) * m + ca.cos(p2) * et)
+        u = k["u"]
+        # J = A^-1 B, A rows u_i^T, B = diag(L1 u_i . a_i); A^-1 columns are cross products / det A.
+        k["cols"] = [ca.cross(u[1], u[2]), ca.cross(u[2], u[0]), ca.cross(u[0], u[1])]
+        k["det"] = ca.dot(u[0], k["cols"][0])
+        k["J"] = ca.horzcat(*[k["cols"][i] * (P["L1"] * ca.dot(u[i], k["a"][i]) / k["det"])
+                              for i in range(3)])
+        return k
+
+    def separation_matrix(self, q, k=None):
+        """R(q) (12 x 3) with dq = R dtheta, from the structure of Phi_z."""
+        P = self.P
+        k = self.leg_kinematics(q) if k is None else k
+        J = k["J"]
+        rows = [ca.SX.eye(3)]
+        for i in range(3):
+            du = J - P["L1"] * ca.mtimes(k["a"][i], ca.DM.eye(3)[i, :])  # L2 * d(u_i)/d(theta)
+            rows += [ca.mtimes(k["n1"][i].T, du) / (k["c2"][i] * P["L2"]),
+                     ca.mtimes(k["t2"][i].T, du) / P["L2"]]
         rows.append(J)
         return ca.vertcat(*rows)
+
+    def second_order(self, k, R, v, w):
+        """``dR/dt(v) w``: the symmetric second derivative d^2 q/d theta^2 [v, w] (12).
+
+        From differentiating each leg's loop ``|x + r e_r - E_i| = L2`` twice and
+        projecting onto the rod (``u_i . X = L1 (u_i . a_i') v_i w_i - L2 du_i(v) . du_i(w)``),
+        then each rod's chart: ``d^2 psi = T^+ (d^2 u - H[dpsi(v), dpsi(w)])``.
+        The dR/dt along the motion is ``second_order(k, R, dtheta, .)``.
+        """
+        P = self.P
+        Rv, Rw = ca.mtimes(R, v), ca.mtimes(R, w)
+        xv, xw = Rv[X], Rw[X]
+        beta = []
+        for i in range(3):
+            duv = (xv - P["L1"] * k["a"][i] * v[i]) / P["L2"]
+            duw = (xw - P["L1"] * k["a"][i] * w[i]) / P["L2"]
+            beta.append(P["L1"] * ca.dot(k["u"][i], k["da"][i]) * v[i] * w[i] - P["L2"] * ca.dot(duv, duw))
+        Xvw = (k["cols"][0] * beta[0] + k["cols"][1] * beta[1] + k["cols"][2] * beta[2]) / k["det"]
+        out = [ca.SX.zeros(3)]
+        for i in range(3):
+            a1, a2 = Rv[3 + 2 * i], Rv[4 + 2 * i]
+            b1, b2 = Rw[3 + 2 * i], Rw[4 + 2 * i]
+            c2, s2, m, n1 = k["c2"][i], k["s2"][i], k["m"][i], k["n1"][i]
+            # Hessian of the chart u(psi1, psi2): u_11 = -c2 m, u_12 = -s2 n1, u_22 = -u.
+            H = -c2 * m * (a1 * b1) - s2 * n1 * (a1 * b2 + a2 * b1) - k["u"][i] * (a2 * b2)
+            ddu = (Xvw - P["L1"] * k["da"][i] * v[i] * w[i]) / P["L2"] - H
+            out += [ca.dot(n1, ddu) / c2, ca.dot(k["t2"][i], ddu)]
+        out.append(Xvw)
+        return ca.vertcat(*out)
 
 
 class ReducedModel:
@@ -259,19 +309,32 @@ class ReducedModel:
         self.theta, self.dtheta, self.p = theta, dtheta, p
         self.x = B.fk(theta)
         self.q = B.full_coordinates(theta, self.x)
-        self.R = self._R(self.q, p)
+        self.kin = B.leg_kinematics(self.q)
+        self.R = B.separation_matrix(self.q, self.kin)
         self.dq = ca.mtimes(self.R, dtheta)
         self.Mq = self._M(self.q, p)
-        self.dR = self._dR(self.q, self.dq, p)  # dR/dt along the motion, 12 x 3
         M = ca.mtimes([self.R.T, self.Mq, self.R])
         self.M = (M + M.T) / 2  # exact symmetry of the generated entries
-        self.c = ca.mtimes(self.R.T, ca.mtimes(self.Mq, ca.mtimes(self.dR, dtheta))
+        self.c = ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR_times(dtheta))
                            + self._c(self.q, self.dq, p))
         self.g = ca.mtimes(self.R.T, self._g(self.q, p))
         self.D = B.P["damping"] * ca.SX.eye(3)
         self.J = self.R[X, :]
-        self.Jdot = self.dR[X, :]
         self.V = self._V(self.q, p)
+
+    def dR_times(self, w):
+        """``dR/dt w`` along the motion (12), structured (see ``_Builder.second_order``)."""
+        return self.builder.second_order(self.kin, self.R, self.dtheta, w)
+
+    @property
+    def dR(self):
+        """dR/dt along the motion (12 x 3)."""
+        return ca.horzcat(*[self.dR_times(ca.DM.eye(3)[:, j]) for j in range(3)])
+
+    @property
+    def Jdot(self):
+        """dJ/dt along the motion (3 x 3)."""
+        return self.dR[X, :]
 
     def coriolis_matrix(self):
         """``C_theta = R^T (M dR/dt + C(q, dq) R)``, Christoffel-consistent."""
@@ -323,7 +386,7 @@ def lean_function(name, inputs, outputs, in_names, out_names):
 def build_functions():
     """Return ``{name: casadi.Function}`` for every exported model function, in export order.
 
-    The key ``"_R"`` holds the separation matrix of any ``q`` (derive checks only).
+    Keys starting with ``_`` are internal helpers of the derive checks (not exported).
     """
     p = ca.SX.sym("p", NP)
     theta, dtheta, ddtheta = ca.SX.sym("theta", 3), ca.SX.sym("dtheta", 3), ca.SX.sym("ddtheta", 3)
@@ -373,5 +436,8 @@ def build_functions():
           ["q", "dq", "p"], ["Phidot_dq"]),
     ]
     out = {f.name(): f for f in funcs}
+    # Internal, for the derive checks: R of any q, and dR/dt structured vs by AD.
     out["_R"] = m._R
+    out["_dR_ad"] = m._dR
+    out["_dR"] = ca.Function("dR_structured", [theta, dtheta, p], [m.dR])
     return out

@@ -159,9 +159,19 @@ def test_unknown_controller(robot):
 
 
 def test_trajectory_outside_workspace_is_refused_with_time(robot):
-    def far(t):
-        x = np.column_stack([0.8 * t, 0 * t, 0.7 + 0 * t])
-        return x, np.column_stack([0.8 + 0 * t, 0 * t, 0 * t]), np.zeros((len(t), 3))
+    def jump(t):  # holds a reachable point, then jumps out of reach at t = 0.5 s
+        x = np.where((t < 0.5)[:, None], [0.1, 0.0, 0.7], [0.1, 0.0, 1.3])
+        return x, np.zeros((len(t), 3)), np.zeros((len(t), 3))
 
-    with pytest.raises(ValueError, match=r"leaves the workspace at t = 0\.\d+ s"):
-        simulate("ctc", robot=robot, duration=2.0, trajectory=far)
+    with pytest.raises(ValueError, match=r"leaves the workspace at t = 0\.5000 s"):
+        simulate("ctc", robot=robot, duration=2.0, trajectory=jump)
+
+
+def test_trajectory_through_a_singularity_is_refused_with_time(robot):
+    def down(t):  # straight down the axis to the fully stretched (serial-singular) pose
+        z = 0.7 + 0.19 * t
+        x = np.column_stack([0 * t, 0 * t, z])
+        return x, np.column_stack([0 * t, 0 * t, 0.19 + 0 * t]), np.zeros((len(t), 3))
+
+    with pytest.raises(ValueError, match=r"within 0.05 of a singularity at t = 1\.98\d\d s"):
+        simulate("ctc", robot=robot, duration=2.0, trajectory=down)
