@@ -76,6 +76,9 @@ def _common(p):
                    help=f"c of (2/pi) atan(c s) (default {DEFAULT_ARCTAN_C:g})")
     p.add_argument("--nn-form", choices=("paper", "textbook"), default="paper",
                    help="NN-SMC weight term (1+eta) W sigma as printed, or W sigma")
+    p.add_argument("--robot-param", metavar="NAME=VALUE", action="append", default=[],
+                   help="change one of the robot's parameters (L1, L2, R, r, m1, m2, mP, I1, I2, g, "
+                   "damping; SI units); repeatable. The controllers' model is this robot x --mismatch")
     p.add_argument("--trajectory", metavar="CSV", help="platform path t,x,y,z at a fixed rate "
                    "(default: the paper's circle)")
     for name in GAIN_OPTIONS:
@@ -123,8 +126,28 @@ def _sim_kwargs(args, controller):
         traj = CsvTrajectory(args.trajectory)
     dist = 0.0 if args.no_disturbance else args.disturbance_scale
     return dict(duration=args.duration, mismatch=args.mismatch, disturbance=dist, h=args.h,
+                params=_robot_params(args.robot_param),
                 mode=args.mode, control_rate=args.control_rate, output_rate=args.output_rate,
                 trajectory=traj, **kw)
+
+
+def _robot_params(items):
+    """Params from ``NAME=VALUE`` overrides of the paper's robot."""
+    import dataclasses
+
+    from .params import PARAM_NAMES, Params
+
+    changes = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or name not in PARAM_NAMES:
+            raise ValueError(f"--robot-param {item!r}: give NAME=VALUE with NAME one of {', '.join(PARAM_NAMES)}")
+        try:
+            changes[name] = float(value)
+        except ValueError:
+            raise ValueError(f"--robot-param {item!r}: {value!r} is not a number") from None
+    return dataclasses.replace(Params.paper(), **changes)
 
 
 def _provenance():

@@ -152,6 +152,15 @@ BAD_CLI = {
                      ["too stiff"]),
     "missing CSV": (["simulate", "--controller", "ctc", "--trajectory", "nope.csv"], ["does not exist"]),
     "unknown option": (["compare", "--speed", "3"], ["unrecognized"]),
+    "zero length": (["compare", "--robot-param", "L1=0"], ["L1", "positive"]),
+    "negative mass": (["simulate", "--controller", "smc", "--robot-param", "m2=-0.1"], ["m2", "positive"]),
+    "zero inertia": (["simulate", "--controller", "smc", "--robot-param", "I2=0"], ["I2", "positive"]),
+    "NaN parameter": (["simulate", "--controller", "smc", "--robot-param", "mP=nan"], ["mP", "not finite"]),
+    "loops cannot close": (["compare", "--robot-param", "L2=0.1", "--robot-param", "L1=0.05"],
+                           ["L2", "too short to close the loops"]),
+    "unknown parameter": (["compare", "--robot-param", "mass=3"], ["NAME=VALUE"]),
+    "robot whose workspace misses the circle": (["compare", "--robot-param", "L2=0.5"],
+                                                ["singularity at t = 0.0873 s"]),
 }
 
 
@@ -245,6 +254,44 @@ def test_no_compiler_when_one_is_needed(tmp_path):
                                "DELTACTL_CACHE_DIR": str(tmp_path / "cache"), "HOME": str(tmp_path)},
                           capture_output=True, text=True, timeout=120)
     assert_one_line_error(proc, "no C compiler")
+
+
+def test_robot_param_reaches_the_plant_and_the_model(tmp_path):
+    run(["simulate", "--controller", "ctc", "--duration", "0.1", "--robot-param", "mP=0.5",
+         "--robot-param", "damping=0.02", "--out", "r"], cwd=tmp_path, check=0)
+    o = json.loads((tmp_path / "r" / "metrics.json").read_text())["options"]
+    assert o["params"]["mP"] == 0.5 and o["params"]["damping"] == 0.02
+    assert o["model_params"]["mP"] == pytest.approx(0.65)
+
+
+def _generated_copy(tmp_path):
+    import shutil
+
+    gen = tmp_path / "generated"  # no derive/ beside it: trusted like an installed package
+    shutil.copytree(ROOT / "generated", gen)
+    return gen
+
+
+def test_library_that_fails_to_load(tmp_path):
+    import hashlib
+
+    gen = _generated_copy(tmp_path)
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    digest = hashlib.sha256((gen / "deltactl_model.c").read_bytes()).hexdigest()[:16]
+    (cache / f"libdeltactl_model-{digest}.so").write_bytes(b"not a shared library")
+    proc = run(["compare", "--out", "r"], cwd=tmp_path,
+               env={"DELTACTL_GENERATED_DIR": str(gen), "DELTACTL_CACHE_DIR": str(cache)})
+    assert_one_line_error(proc, "failed to load", "delete it")
+
+
+def test_library_disagreeing_with_its_manifest(tmp_path):
+    gen = _generated_copy(tmp_path)
+    man = json.loads((gen / "manifest.json").read_text())
+    man["functions"]["mass_matrix"]["check"]["outputs"][0][0] *= 1.001
+    (gen / "manifest.json").write_text(json.dumps(man))
+    proc = run(["compare", "--out", "r"], cwd=tmp_path, env={"DELTACTL_GENERATED_DIR": str(gen)})
+    assert_one_line_error(proc, "mass_matrix disagrees with its manifest")
 
 
 def test_ctrl_c_during_compare_keeps_finished_controllers(tmp_path):
