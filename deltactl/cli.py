@@ -142,7 +142,8 @@ def _robot_params(items):
         name, sep, value = item.partition("=")
         name = name.strip()
         if not sep or name not in PARAM_NAMES:
-            raise ValueError(f"--robot-param {item!r}: give NAME=VALUE with NAME one of {', '.join(PARAM_NAMES)}")
+            raise ValueError(f"--robot-param {item!r}: give NAME=VALUE with NAME one of "
+                             f"{', '.join(PARAM_NAMES)}")
         try:
             changes[name] = float(value)
         except ValueError:

@@ -4,9 +4,9 @@ The generated C (``generated/``, committed) is compiled on first use into a cach
 (``$DELTACTL_CACHE_DIR``, else ``$XDG_CACHE_HOME/deltactl``, else
 ``~/.cache/deltactl``).  A build is named by the SHA-256 of the C file it came
 from, so a library older than the current C is never used (and a fresh install
-or checkout of the same C reuses the build); it is rebuilt when missing.  In a checkout, a manifest whose source hash does not match
-``derive/`` is refused.  ``$DELTACTL_GENERATED_DIR`` points at another generated
-folder (used by the tests).
+or checkout of the same C reuses the build); it is rebuilt when missing.  In a
+checkout, a manifest whose source hash does not match ``derive/`` is refused.
+``$DELTACTL_GENERATED_DIR`` points at another generated folder (used by the tests).
 """
 
 import functools

@@ -48,9 +48,10 @@ Inertia
   started without spin never spins: its angular velocity stays perpendicular
   to the rod and ``axial_inertia`` multiplies exactly zero.  The static tests
   use this by building the velocity basis with zero axial spin, which makes
-  the projected mass matrix independent of ``axial_inertia``; dynamically its
-  only effect is through round-off (a stiff-ish, decoupled spin mode), which
-  stays far below the test tolerance for 1e-12 ... 1e-8 kg m^2.
+  the projected mass matrix independent of ``axial_inertia`` (1e-12 and 1e-4
+  agree to round-off).  Dynamically the spin stays below ~1e-5 rad/s and
+  theta(t) is the same to 1e-10 rad for axial inertias 1e-12 and 1e-6; the
+  default 1e-9 keeps the mass matrix well conditioned.
 - Platform: point mass ``mP``; it only translates, so its (tiny) rotational
   inertia never enters.
 
@@ -73,13 +74,19 @@ Solver choices (defaults)
   ``k = 1e8 /s^2, b = 2e4 /s`` (critically damped, rate 1e4 /s; a
   positive "timeconst" would be clamped to ``>= 2 timestep`` by MuJoCo's
   ``refsafe`` and is equivalent to ``k = 2.5e7``).  The regularisation
-  leaves a violation of order ``1e-4 |a| / k``, about 1e-11 m here, and
-  because constraint forces act orthogonally to the loop-closure manifold
-  they do not change the motion of theta at all while the state is on it.
+  leaves a violation of order ``1e-4 |a| / k`` (measured 4e-10 ... 1e-7 m),
+  and because constraint forces act orthogonally to the loop-closure
+  manifold they do not change the motion of theta while the state is on it.
   ``k dt^2 = 1`` and ``b dt = 2`` keep the RK4 step of the violation
-  dynamics stable.  With these choices MuJoCo reproduces the reduced model's
-  theta(t) to about 1e-9 rad over 0.5 s (see ``tests/test_mujoco.py``; RK4
-  with the torque sampled at each step's midpoint).
+  dynamics stable; k from 2.5e7 to 4e8 changes theta(t) by < 1e-8 rad.
+- Torques: MuJoCo's RK4 holds ``ctrl`` over a step, so a time-varying torque
+  is best sampled at the step's midpoint; that costs an O(dt^2) error.
+
+Measured agreement of theta(t) with the reduced model over 0.5 s from rest
+(``tests/test_mujoco.py``): 5e-11 rad with a constant torque; 5e-9 ... 2.5e-8
+rad with smooth torques (the midpoint sampling; it scales with dt^2); 5e-8 ...
+2.6e-7 rad in free fall, which swings the arms by ~2 rad through
+near-singular configurations where the soft constraints cost accuracy.
 """
 
 import math

@@ -47,6 +47,8 @@ class SimulationResult:
         See :data:`deltactl.metrics.METRIC_KEYS`.
     complete : bool
         False if the run diverged; the arrays then stop before the failure.
+    diverged_at : float or None
+        Time (s) of the first failed output sample, if the run diverged.
     message : str
         Why the run stopped early, or "".
     options : dict
@@ -62,6 +64,7 @@ class SimulationResult:
     u: np.ndarray
     metrics: dict
     complete: bool = True
+    diverged_at: float | None = None
     message: str = ""
     options: dict = dataclasses.field(default_factory=dict)
 
@@ -382,12 +385,12 @@ class Plan:
         th_safe = np.where(finite[:, None], states[:, :3], 0.0)
         x_out = np.asarray(lib.mapped("fk", n_out + 1)(th_safe.T, p)).T
         bad = ~(finite & np.all(np.isfinite(x_out), axis=1))
-        complete, message, last = True, "", n_out
+        complete, message, last, diverged_at = True, "", n_out, None
         if bad.any():
             kb = int(np.argmax(bad))
-            complete, last = False, kb - 1
+            complete, last, diverged_at = False, kb - 1, kb * k_out * h
             why = "non-finite state or torque" if not finite[kb] else "left the workspace"
-            message = (f"simulation diverged at t = {kb * k_out * h:.4f} s ({why}); "
+            message = (f"simulation diverged at t = {diverged_at:.4f} s ({why}); "
                        f"the {kb} samples before it are kept")
 
         idx = np.arange(0, last + 1)
@@ -395,7 +398,7 @@ class Plan:
         res = SimulationResult(
             t=full * h, theta=states[idx, :3], dtheta=states[idx, 3:6], theta_d=ref.theta[2 * full],
             x=x_out[idx], x_d=ref.x[2 * full], u=u_out[idx], metrics={}, complete=complete,
-            message=message,
+            diverged_at=diverged_at, message=message,
             options={
                 "controller": ctrl.name, "gains": ctrl.describe(), "duration": self.duration,
                 "mismatch": None, "disturbance": dist_desc, "h": h, "mode": self.mode,

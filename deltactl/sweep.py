@@ -14,7 +14,10 @@ cluster: by default a :class:`distributed.LocalCluster` with one single-threaded
 worker process per core, or an existing cluster given by its scheduler address
 (its workers must be able to import ``deltactl``), or runs in-process
 (``scheduler="serial"``).  Each worker process loads the compiled model and
-builds the :class:`~deltactl.simulation.Plan` once (:data:`_PLANS`).
+builds the :class:`~deltactl.simulation.Plan` once (:data:`_PLANS`).  Workers of
+an existing cluster run about 20 % faster when started with
+``MALLOC_MMAP_THRESHOLD_=33554432`` in their environment (see
+:data:`MALLOC_MMAP_THRESHOLD`; LocalClusters made here get it).
 
 Output folder ``DIR``:
 
@@ -39,7 +42,6 @@ import dataclasses
 import json
 import math
 import os
-import re
 import sys
 import tempfile
 import time
@@ -52,8 +54,9 @@ from .metrics import METRIC_KEYS
 from .params import INERTIAL_NAMES, Params
 
 __all__ = [
-    "run_sweep", "run_batch", "draw_sample", "parse_range", "read_samples", "summarize",
+    "run_sweep", "run_batch", "draw_sample", "parse_range", "read_samples", "summarize", "local_client",
     "add_arguments", "run_cli", "CSV_COLUMNS", "DRAW_COLUMNS", "SWEEP_FILES", "DEFAULT_BATCH_SIZE",
+    "MALLOC_MMAP_THRESHOLD",
 ]
 
 #: The draws of a sample, as they appear in ``samples.csv``.
@@ -117,21 +120,6 @@ def _plan(duration, h):
     return plan
 
 
-_STEPS_KEPT = re.compile(r"the (\d+) steps before it are kept")
-_AT_TIME = re.compile(r"diverged at t = ([0-9.eE+-]+) s")
-
-
-def _diverged_at(res, h):
-    """Time (s) of the first failed step of a diverged run, from its message (else its last sample)."""
-    m = _STEPS_KEPT.search(res.message)
-    if m:
-        return int(m.group(1)) * h
-    m = _AT_TIME.search(res.message)
-    if m:
-        return float(m.group(1))
-    return float(res.t[-1]) if len(res.t) else 0.0
-
-
 def run_batch(config, indices):
     """Run every controller of ``config`` on the samples ``indices``; return the rows.
 
@@ -169,7 +157,7 @@ def run_batch(config, indices):
         for ctrl in ctrls:
             res = plan.run(ctrl, model, disturbance=d["disturbance_scale"], params=robot)
             metrics = [float(res.metrics.get(k, math.nan)) for k in METRIC_KEYS]
-            at = None if res.complete else _diverged_at(res, plan.h)
+            at = res.diverged_at
             rows.append((int(i), ctrl.name, *(d[c] for c in DRAW_COLUMNS), *metrics,
                          0 if res.complete else 1, at))
     return rows
@@ -424,22 +412,45 @@ def _short(v):
 
 # -- execution ----------------------------------------------------------------------------------------
 
+#: glibc's mmap threshold set in LocalCluster workers (bytes).  Dask starts workers with
+#: ``MALLOC_TRIM_THRESHOLD_=65536``, which also freezes the mmap threshold at 128 kB: every
+#: multi-MB array of a run is then mmapped and unmapped, ~20,000 page faults and ~20 % of the
+#: run's time.  With 32 MB (glibc's maximum) the arrays come from the heap.
+MALLOC_MMAP_THRESHOLD = 32 * 1024 * 1024
+
+
+@contextlib.contextmanager
+def local_client(workers=None):
+    """A ``distributed.Client`` of a new LocalCluster for sweeps; closes both on exit.
+
+    ``workers`` single-threaded worker processes (default one per core), no
+    dashboard, worker logs at ERROR level (stopping a sweep early cancels
+    tasks without printing them), and :data:`MALLOC_MMAP_THRESHOLD` in the
+    workers' environment.
+    """
+    import logging
+
+    import dask
+    from distributed import Client, LocalCluster
+
+    key = "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_"
+    with dask.config.set({key: MALLOC_MMAP_THRESHOLD}):
+        cluster = LocalCluster(n_workers=workers or _cpu_count(), threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    with cluster, Client(cluster) as client:
+        yield client
+
+
 @contextlib.contextmanager
 def _dask_client(scheduler, workers):
     """A ``distributed.Client``: the caller's, one to ``scheduler``'s address, or a new LocalCluster's."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if isinstance(scheduler, Client):
         yield scheduler
         return
     if scheduler is None:
-        import logging
-
-        # No dashboard (it needs bokeh, and a fixed port may be taken); the workers log errors only,
-        # so that stopping a sweep early does not print the cancelled tasks.
-        with LocalCluster(n_workers=workers or _cpu_count(), threads_per_worker=1, processes=True,
-                          dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
-                Client(cluster) as client:
+        with local_client(workers) as client:
             yield client
         return
     try:
@@ -554,6 +565,9 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
     if max_batches is not None:
         max_batches = _int(max_batches, "max_batches", 0)
     scheduler = _scheduler(scheduler)
+    if workers is not None and scheduler is not None:
+        raise ValueError("workers applies to the LocalCluster the sweep starts, not to scheduler "
+                         f"{scheduler if isinstance(scheduler, str) else 'given as a Client'!r}")
 
     from . import __version__
 
@@ -741,7 +755,8 @@ def _markdown(summary, record, complete):
         lines.append(f"| {LABELS.get(name, name)} | {e['win_fraction']:.3f} | "
                      f"{e['diverged']} of {e['runs']} |")
     if summary["no_winner"]:
-        lines += ["", f"{summary['no_winner']} samples have no winner (every controller diverged)."]
+        k = summary["no_winner"]
+        lines += ["", f"{k} sample{'s have' if k > 1 else ' has'} no winner (every controller diverged)."]
     for name in names:
         e = summary["controllers"][name]
         lines += ["", f"## {LABELS.get(name, name)}", "",
@@ -880,6 +895,6 @@ def run_cli(args):
         m = e["metrics"].get("rms_joint_error_rad")
         if m is None:
             continue
-        print(f"{LABELS.get(name, name):8s} rms joint error median {_cell(m['median'])} rad, "
-              f"95 % {_cell(m['p95'])} rad, worst {_cell(m['worst'])} rad; "
+        rad = [_cell(m[k]) + (" rad" if math.isfinite(m[k]) else "") for k in ("median", "p95", "worst")]
+        print(f"{LABELS.get(name, name):8s} rms joint error median {rad[0]}, 95 % {rad[1]}, worst {rad[2]}; "
               f"wins {e['win_fraction']:.1%}; diverged {e['diverged']}")

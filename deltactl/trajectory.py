@@ -226,7 +226,8 @@ def joint_reference(robot, trajectory, t):
     k_low = int(np.argmax(low)) if low.any() else n
     where = lambda k: f"t = {t[k]:.4f} s (x = {tuple(round(float(v), 4) for v in x[k])} m)"  # noqa: E731
     if k_low < k_out:
-        raise ValueError(f"trajectory passes within {SINGULARITY_THRESHOLD} of a singularity at {where(k_low)}")
+        raise ValueError(f"trajectory passes within {SINGULARITY_THRESHOLD} of a singularity "
+                         f"at {where(k_low)}")
     if k_out < n:
         raise ValueError(f"trajectory leaves the workspace at {where(k_out)}")
     return JointReference(t, x, dx, ddx, th, dth, ddth)
