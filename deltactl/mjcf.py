@@ -74,11 +74,13 @@ Solver choices (defaults)
   ``k = 1e8 /s^2, b = 2e4 /s`` (critically damped, rate 1e4 /s; a
   positive "timeconst" would be clamped to ``>= 2 timestep`` by MuJoCo's
   ``refsafe`` and is equivalent to ``k = 2.5e7``).  The regularisation
-  leaves a violation of order ``1e-4 |a| / k`` (measured 4e-10 ... 1e-7 m),
-  and because constraint forces act orthogonally to the loop-closure
-  manifold they do not change the motion of theta while the state is on it.
+  alone leaves a violation of order ``1e-4 |a| / k``, ~1e-11 m; the measured
+  2e-10 ... 1.3e-7 m is mostly RK4 truncation (it falls ~20x when dt is
+  halved).  Constraint forces act orthogonally to the loop-closure manifold,
+  so they do not change the motion of theta while the state is on it.
   ``k dt^2 = 1`` and ``b dt = 2`` keep the RK4 step of the violation
-  dynamics stable; k from 2.5e7 to 4e8 changes theta(t) by < 1e-8 rad.
+  dynamics stable; in well-conditioned motion k from 2.5e7 to 4e8 changes
+  theta(t) by < 2e-8 rad, while k = 1e6 is visibly too soft (5e-5 rad).
 - Torques: MuJoCo's RK4 holds ``ctrl`` over a step, so a time-varying torque
   is best sampled at the step's midpoint; that costs an O(dt^2) error.
 

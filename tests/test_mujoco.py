@@ -1,0 +1,314 @@
+"""Independent validation of the compiled dynamics against a MuJoCo model of the robot.
+
+MuJoCo builds the robot from rigid bodies (``deltactl.mjcf``): 15 velocity
+coordinates (3 hinges, 3 ball joints, 3 platform slides) and 9 loop-closure
+equations.  The statics compare MuJoCo's mass matrix and bias forces, projected
+onto the loop-closure manifold by a velocity basis ``R_mj`` (nv x 3) built
+from MuJoCo's own Jacobians, with the reduced model.  The dynamics compare
+MuJoCo's RK4 simulation with an accurate solution of the reduced ODE.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from deltactl import Delta, Params
+from deltactl.mjcf import NQ, NV, mjcf_xml, qpos_from_coordinates
+
+#: Relative agreement of the projected MuJoCo statics with the reduced model.
+STATIC_RTOL = 1e-11
+#: Other physically valid robots (I1 >= m1 L1^2 / 4 so the arm has a centre-of-mass inertia).
+OTHER_PARAMS = [
+    Params(L1=0.36, L2=0.7, R=0.2, r=0.06, m1=0.6, m2=0.25, mP=0.5,
+           I1=0.6 * 0.36**2 / 3 * 1.2, I2=0.25 * 0.7**2 / 12 * 0.8, g=9.81, damping=0.02),
+    Params(L1=0.25, L2=1.0, R=0.3, r=0.03, m1=0.3, m2=0.6, mP=0.2,
+           I1=0.3 * 0.25**2 / 3, I2=0.6 / 12, g=3.7, damping=0.0),
+]
+
+
+class MjDelta:
+    """A compiled MuJoCo model of ``params`` and helpers to put it on the manifold."""
+
+    def __init__(self, params, **kw):
+        self.model = mujoco.MjModel.from_xml_string(mjcf_xml(params, **kw))
+        self.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.hinge_q = [m.jnt_qposadr[m.joint(f"shoulder_{i}").id] for i in range(3)]
+        self.hinge_v = [m.jnt_dofadr[m.joint(f"shoulder_{i}").id] for i in range(3)]
+        self.rods = [m.body(f"rod_{i}").id for i in range(3)]
+        self.ends = [m.site(f"rod_end_{i}").id for i in range(3)]
+        self.attach = [m.site(f"platform_{i}").id for i in range(3)]
+        self.platform = m.body("platform").id
+        self.select = np.zeros((3, m.nv))
+        self.select[range(3), self.hinge_v] = 1.0
+
+    def set_state(self, robot, theta, dtheta=None):
+        """qpos from the robot's redundant coordinates, qvel = R_mj dtheta; runs mj_forward."""
+        m, d = self.model, self.data
+        d.qpos[:] = qpos_from_coordinates(robot.full_coordinates(theta))
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        R = self.basis()
+        if dtheta is not None:
+            d.qvel[:] = R @ np.asarray(dtheta, float)
+            mujoco.mj_forward(m, d)
+        return R
+
+    def constraint_rows(self, dot=False):
+        """12 x nv: the 9 connect rows (rod end minus platform site) and the 3 rod axial spins.
+
+        With ``dot=True``, their time derivatives along the current qvel (mj_jacDot);
+        the spin rows' derivative is ``u^T dJr/dt`` because ``du/dt . omega = 0``.
+        """
+        m, d = self.model, self.data
+        jac = mujoco.mj_jacDot if dot else mujoco.mj_jac
+        rows = []
+        for i in range(3):
+            a, b = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+            jac(m, d, a, None, d.site_xpos[self.ends[i]], self.rods[i])
+            jac(m, d, b, None, d.site_xpos[self.attach[i]], self.platform)
+            rows.append(a - b)
+        for i in range(3):
+            jr = np.zeros((3, m.nv))
+            jac(m, d, None, jr, d.xpos[self.rods[i]], self.rods[i])
+            rows.append(self.rod_axis(i) @ jr)
+        return np.vstack(rows)
+
+    def rod_axis(self, i):
+        return self.data.xmat[self.rods[i]].reshape(3, 3)[:, 0]
+
+    def basis(self):
+        """R_mj (nv x 3): dq_mj = R_mj dtheta keeps the loops closed, with no rod axial spin."""
+        A = np.vstack([self.constraint_rows(), self.select])
+        rhs = np.zeros((self.model.nv, 3))
+        rhs[-3:] = np.eye(3)
+        return np.linalg.solve(A, rhs)
+
+    def full_mass_matrix(self):
+        M = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, self.data, M)
+        return M
+
+
+@pytest.fixture(scope="module")
+def mj(params):
+    return MjDelta(params)
+
+
+def _rel(a, b):
+    return np.max(np.abs(np.asarray(a) - b)) / np.max(np.abs(b))
+
+
+def _configs(robot, reachable, rng, n=6):
+    return [robot.ik([0.0, 0.0, 0.7])] + list(reachable(robot, rng, n - 1))
+
+
+# -- the model itself -----------------------------------------------------------------------
+
+
+def test_mjcf_module_does_not_import_mujoco():
+    code = ("import sys, deltactl.mjcf as m; m.mjcf_xml(); "
+            "assert 'mujoco' not in sys.modules, 'deltactl.mjcf imported mujoco'")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60,
+                   cwd=Path(__file__).resolve().parents[1])
+
+
+def test_mjcf_rejects_an_arm_without_centre_of_mass_inertia():
+    with pytest.raises(ValueError, match="I1"):
+        mjcf_xml(Params(I1=0.416 * 0.3**2 / 4 * 0.99))
+    with pytest.raises(ValueError, match="params"):
+        mjcf_xml({"L1": 0.3})
+
+
+@pytest.mark.parametrize("params", [Params.paper(), *OTHER_PARAMS])
+def test_model_layout_and_masses(params):
+    sim = MjDelta(params)
+    m = sim.model
+    assert (m.nq, m.nv, m.nu, m.neq) == (NQ, NV, 3, 3)
+    assert sim.hinge_q == [0, 5, 10] and sim.hinge_v == [0, 4, 8]
+    assert m.jnt_qposadr[m.joint("platform_x").id] == 15
+    total = 3 * (params.m1 + params.m2) + params.mP
+    assert np.isclose(np.sum(m.body_mass), total, rtol=1e-14, atol=0)
+    assert np.allclose(m.opt.gravity, [0, 0, params.g], rtol=0, atol=0)
+    assert np.allclose(m.dof_damping[sim.hinge_v], params.damping, rtol=0, atol=0)
+    assert np.allclose(m.actuator_gear[:, 0], 1.0, rtol=0, atol=0)
+
+
+def test_configuration_sits_on_the_loop_closure_manifold(robot, mj, reachable, rng):
+    p = robot.params
+    for theta in _configs(robot, reachable, rng):
+        mj.set_state(robot, theta)
+        d = mj.data
+        assert d.nefc == 9 and d.ne == 9
+        assert np.max(np.abs(d.efc_pos)) < 1e-14  # |P_i - E_i| = L2 in MuJoCo's own kinematics
+        x = robot.fk(theta)
+        assert np.allclose(d.xpos[mj.platform], x, rtol=0, atol=1e-15)
+        for i, a in enumerate((0.0, 2 * np.pi / 3, 4 * np.pi / 3)):
+            er = np.array([np.cos(a), np.sin(a), 0.0])
+            elbow = p.R * er + p.L1 * (np.cos(theta[i]) * er + np.sin(theta[i]) * np.array([0, 0, 1.0]))
+            assert np.allclose(d.xpos[mj.rods[i]], elbow, rtol=0, atol=1e-15)
+            assert np.allclose(d.site_xpos[mj.attach[i]], x + p.r * er, rtol=0, atol=1e-15)
+
+
+# -- statics: M, g, C, inputs and energy on the manifold ---------------------------------------
+
+
+@pytest.mark.parametrize("params", [Params.paper(), *OTHER_PARAMS])
+def test_projected_mass_matrix_and_gravity(params, reachable, rng):
+    robot, sim = Delta(params), MjDelta(params)
+    for theta in _configs(robot, reachable, rng):
+        R = sim.set_state(robot, theta)
+        assert np.max(np.abs(sim.constraint_rows() @ R)) < 1e-13
+        # the platform rows of R_mj are the Delta Jacobian
+        assert _rel(R[-3:], robot.jacobian(theta)) < STATIC_RTOL
+        M_red = R.T @ sim.full_mass_matrix() @ R
+        g_red = R.T @ sim.data.qfrc_bias  # qvel = 0: gravity only
+        assert _rel(M_red, robot.mass_matrix(theta)) < STATIC_RTOL
+        assert _rel(g_red, robot.gravity(theta)) < STATIC_RTOL
+
+
+def test_projected_coriolis_and_inputs(reachable, rng):
+    """C dtheta from MuJoCo: ``R^T (M ddq0 + qfrc_bias) - g`` with ddq0 the theta-free acceleration."""
+    params = Params(damping=0.07)
+    robot, sim = Delta(params), MjDelta(params)
+    for theta in _configs(robot, reachable, rng):
+        dtheta, u = rng.normal(0.0, 2.0, 3), rng.normal(0.0, 1.0, 3)
+        R = sim.set_state(robot, theta, dtheta)
+        sim.data.ctrl[:] = u
+        mujoco.mj_forward(sim.model, sim.data)
+        A = np.vstack([sim.constraint_rows(), sim.select])
+        Adot = sim.constraint_rows(dot=True)
+        ddq0 = np.linalg.solve(A, np.r_[-Adot @ sim.data.qvel, np.zeros(3)])
+        bias = R.T @ (sim.full_mass_matrix() @ ddq0 + sim.data.qfrc_bias)
+        c = robot.coriolis_vector(theta, dtheta)
+        assert np.max(np.abs(c)) > 1e-2  # the check has something to see
+        assert _rel(bias - robot.gravity(theta), c) < STATIC_RTOL
+        assert _rel(robot.coriolis(theta, dtheta) @ dtheta, c) < STATIC_RTOL
+        # motors and shoulder damping: R^T (qfrc_actuator + qfrc_passive) = u - D dtheta
+        gen = R.T @ (sim.data.qfrc_actuator + sim.data.qfrc_passive)
+        assert _rel(gen, u - robot.damping(theta, dtheta) @ dtheta) < STATIC_RTOL
+
+
+def test_energy_matches_mujoco(robot, mj, reachable, rng):
+    for theta in _configs(robot, reachable, rng):
+        dtheta = rng.normal(0.0, 2.0, 3)
+        mj.set_state(robot, theta, dtheta)
+        T, V = robot.energy(theta, dtheta)
+        V_mj, T_mj = mj.data.energy
+        assert abs(T_mj - T) < 1e-12 * max(1.0, abs(T))
+        assert abs(V_mj - V) < 1e-12 * max(1.0, abs(V))
+
+
+def test_axial_inertia_does_not_enter_the_reduced_statics(robot, reachable, rng):
+    """The zero-spin basis makes M_red independent of the rods' tiny axial inertia."""
+    small, large = MjDelta(robot.params, axial_inertia=1e-12), MjDelta(robot.params, axial_inertia=1e-4)
+    for theta in _configs(robot, reachable, rng, 3):
+        Ms = [s.set_state(robot, theta).T @ s.full_mass_matrix() @ s.set_state(robot, theta)
+              for s in (small, large)]
+        assert _rel(Ms[1], Ms[0]) < 1e-13
+
+
+# -- dynamics ------------------------------------------------------------------------------
+
+
+def _reduced_solution(robot, theta0, torque, T):
+    def rhs(t, y):
+        return np.r_[y[3:], robot.forward_dynamics(y[:3], y[3:], torque(t))]
+
+    sol = solve_ivp(rhs, (0.0, T), np.r_[theta0, np.zeros(3)], method="DOP853",
+                    rtol=1e-11, atol=1e-12, dense_output=True)
+    assert sol.success
+    return sol
+
+
+def _zero(theta0, robot):
+    return lambda t: np.zeros(3)
+
+
+def _smooth(theta0, robot):
+    """Gravity compensation at the start plus a smooth excitation: stays well conditioned."""
+    g0 = robot.gravity(theta0)
+    return lambda t: g0 + np.array([0.5 * np.sin(3 * t), 0.3 * (np.cos(2 * t) - 1), 0.4 * np.sin(5 * t)])
+
+
+def _constant(theta0, robot):
+    g0 = robot.gravity(theta0)
+    return lambda t: g0 + np.array([0.3, -0.2, 0.25])
+
+
+# (x0, torque, damping, tolerance rad).  Free fall from rest swings the arms through
+# ~2 rad in 0.5 s and reaches near-singular configurations (cond J > 100, arms and
+# rods nearly aligned), where MuJoCo's soft constraints (impedance <= 0.9999) cost
+# accuracy: measured 2.3e-7 and 5e-8 rad.  The smooth torques stay well conditioned:
+# measured 5e-9 and 2.5e-8 rad, the O(dt^2) error of holding the torque at its midpoint
+# value over each step (with a constant torque: 6e-10 rad).
+DYNAMIC_CASES = [
+    pytest.param([0.15, -0.1, 0.6], _zero, 0.0, 1e-5, id="free-fall-a"),
+    pytest.param([0.3, 0.0, 0.65], _zero, 0.0, 1e-5, id="free-fall-b"),
+    pytest.param([0.0, 0.0, 0.7], _smooth, 0.0, 1e-6, id="smooth-torque"),
+    pytest.param([-0.25, -0.15, 0.55], _smooth, 0.05, 1e-6, id="smooth-torque-damped"),
+    pytest.param([0.2, 0.1, 0.75], _constant, 0.0, 1e-8, id="constant-torque"),
+]
+
+
+def _simulate(sim, robot, theta0, torque, T, dt, every=50):
+    """MuJoCo RK4 from rest at theta0; hinge angles every ``every`` steps, max violation, max spin."""
+    m, d = sim.model, sim.data
+    assert abs(m.opt.timestep - dt) < 1e-18
+    sim.set_state(robot, theta0)
+    n = int(round(T / dt))
+    t, theta, viol, spin = [], [], 0.0, 0.0
+    w = np.zeros(6)
+    for k in range(n):
+        d.ctrl[:] = torque((k + 0.5) * dt)  # sampled at the step's midpoint, held by RK4
+        mujoco.mj_step(m, d)
+        if (k + 1) % every == 0:
+            t.append((k + 1) * dt)
+            theta.append(d.qpos[sim.hinge_q].copy())
+            viol = max(viol, np.max(np.abs(d.efc_pos)))
+            for i in range(3):  # the rod's absolute spin about its own axis
+                mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, sim.rods[i], w, 0)
+                spin = max(spin, abs(w[:3] @ sim.rod_axis(i)))
+    assert abs(d.time - T) < 1e-9
+    return np.array(t), np.array(theta), viol, spin
+
+
+@pytest.mark.parametrize("x0, make_torque, damping, tol", DYNAMIC_CASES)
+def test_mujoco_trajectory_matches_reduced_model(x0, make_torque, damping, tol):
+    T, dt = 0.5, 1e-4
+    params = Params(damping=damping)
+    robot, sim = Delta(params), MjDelta(params, timestep=dt)
+    theta0 = robot.ik(x0)
+    torque = make_torque(theta0, robot)
+    ref = _reduced_solution(robot, theta0, torque, T)
+    t, theta, viol, spin = _simulate(sim, robot, theta0, torque, T, dt)
+    err = np.max(np.abs(theta - ref.sol(t)[:3].T))
+    assert np.ptp(ref.y[:3], axis=1).max() > 0.2  # the robot actually moved
+    assert err <= tol, f"max |theta_mj - theta_ref| = {err:.3g} rad"
+    assert viol < 1e-6, f"loop-closure violation {viol:.3g} m"
+    # The spin is a null mode (no torque about the rod axis); it reaches ~6e-6 rad/s in
+    # free fall from integration error, and only enters through axial_inertia * spin.
+    assert spin < 1e-4, f"rod axial spin {spin:.3g} rad/s"
+
+
+def test_axial_inertia_does_not_change_the_motion(robot):
+    """theta(t) in free fall is the same for axial inertias 1e-12 and 1e-6 kg m^2."""
+    theta0, T, dt = robot.ik([0.15, -0.1, 0.6]), 0.3, 1e-4
+    runs = [_simulate(MjDelta(robot.params, timestep=dt, axial_inertia=a), robot, theta0,
+                      lambda t: np.zeros(3), T, dt)[1] for a in (1e-12, 1e-6)]
+    assert np.ptp(runs[0], axis=0).max() > 0.5
+    assert np.max(np.abs(runs[1] - runs[0])) < 1e-10
+
+
+def test_static_comparison_detects_a_small_inertia_error(robot, reachable, rng):
+    """Sensitivity: a MuJoCo robot whose rods have 0.1 % more inertia is clearly told apart."""
+    wrong = MjDelta(Params(I2=robot.params.I2 * 1.001))
+    for theta in _configs(robot, reachable, rng, 3):
+        R = wrong.set_state(robot, theta)
+        assert _rel(R.T @ wrong.full_mass_matrix() @ R, robot.mass_matrix(theta)) > 1e3 * STATIC_RTOL
