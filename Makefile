@@ -24,7 +24,7 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 bench: $(STAMP)
-	cd bench && ../$(PY) run.py
+	cd bench && ../$(PY) run.py && ../$(PY) bench_sweep.py
 
 tables: $(STAMP)
 	cd bench && ../$(PY) tables.py
