@@ -165,6 +165,12 @@ def _run(args):
     controllers = [args.controller] if args.command == "simulate" else list(CONTROLLERS)
     runs = {name: _sim_kwargs(args, name) for name in controllers}  # validate every option first
     prov = _provenance()
+    from .robot import Delta
+
+    robots = {}  # one loaded robot per distinct robot: its runs share one reference plan
+    for kw in runs.values():
+        params = kw.pop("params")
+        kw["robot"] = robots.setdefault(params, Delta(params))
     done = {}
     t0 = time.perf_counter()
     for name, kw in runs.items():

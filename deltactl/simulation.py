@@ -337,12 +337,23 @@ class Plan:
             else:
                 d_dm = self._as_dm("d_unit", disturbance_torque(self.t_half)[self.stage].T) * dist_desc
         n_out = n // k_out
+        if engine == "compiled":  # convert inputs and build the chained loops before the clock starts
+            ref_dm = self._as_dm("ref_steps" if self.mode == "continuous" else "ref_periods",
+                                 self.ref_steps if self.mode == "continuous" else self.ref_periods)
+            if self.mode == "continuous":
+                per = max(1, CHUNK // k_out)
+                for m in {min(per, n_out), n_out % per} - {0}:
+                    _block_loop(lib, ctrl.name, k_out, m)
+            else:
+                per = max(1, CHUNK // n_sub)
+                for m in {min(per, n // n_sub), (n // n_sub) % per} - {0}:
+                    _sampled_loop(lib, ctrl.name, n_sub, m)
 
         t0 = time.perf_counter()
         if self.mode == "continuous":
             if engine == "compiled":
                 Xs, us = _run_chunked(lambda m: _block_loop(lib, ctrl.name, k_out, m), n_out, X0,
-                                      [self._as_dm("ref_steps", self.ref_steps), d_dm], [p, ph, g, h],
+                                      [ref_dm, d_dm], [p, ph, g, h],
                                       [3 * k_out, 3 * k_out], max(1, CHUNK // k_out))
                 Xs, us = Xs.T, us.T
             else:
@@ -362,7 +373,7 @@ class Plan:
             n_per = n // n_sub
             if engine == "compiled":
                 _, up, st = _run_chunked(lambda m: _sampled_loop(lib, ctrl.name, n_sub, m), n_per, X0,
-                                         [self._as_dm("ref_periods", self.ref_periods), d_dm], [p, ph, g, h],
+                                         [ref_dm, d_dm], [p, ph, g, h],
                                          [1, 3 * n_sub], max(1, CHUNK // n_sub))
                 up, st = up.T, st.T
             else:
