@@ -175,3 +175,37 @@ def test_trajectory_through_a_singularity_is_refused_with_time(robot):
 
     with pytest.raises(ValueError, match=r"within 0.05 of a singularity at t = 1\.98\d\d s"):
         simulate("ctc", robot=robot, duration=2.0, trajectory=down)
+
+
+@pytest.fixture(scope="module")
+def switching_table(robot):
+    """The README's second table: switching function x controller mode, SMC and NN-SMC."""
+    out = {}
+    for mode in ("continuous", "sampled"):
+        out["smc-sgn", mode] = simulate("smc", robot=robot, mode=mode).metrics
+        out["smc-arctan", mode] = simulate("smc", robot=robot, mode=mode, switching="arctan").metrics
+        out["nnsmc", mode] = simulate("nnsmc", robot=robot, mode=mode).metrics
+    return out
+
+
+def test_nnsmc_torques_beat_sgn_smc_in_both_modes(switching_table):
+    for mode in ("continuous", "sampled"):
+        nn, smc = switching_table["nnsmc", mode], switching_table["smc-sgn", mode]
+        assert nn["max_abs_torque_Nm"] < smc["max_abs_torque_Nm"]
+        assert nn["torque_total_variation_Nm"] < smc["torque_total_variation_Nm"] / 1.5
+
+
+def test_continuous_arctan_smc_beats_nnsmc_torques_at_similar_error(switching_table):
+    arc, nn = switching_table["smc-arctan", "continuous"], switching_table["nnsmc", "continuous"]
+    assert arc["torque_total_variation_Nm"] < nn["torque_total_variation_Nm"] / 100
+    assert arc["max_abs_torque_Nm"] < nn["max_abs_torque_Nm"] / 2
+    assert arc["rms_joint_error_rad"] < 1.5 * nn["rms_joint_error_rad"]
+
+
+def test_sampling_at_1khz_costs_every_controller_accuracy(switching_table):
+    for c in ("smc-sgn", "smc-arctan", "nnsmc"):
+        assert switching_table[c, "sampled"]["rms_joint_error_rad"] > 5 * switching_table[c, "continuous"][
+            "rms_joint_error_rad"]
+    # the arctan gain that is smooth in continuous time chatters under a 1 ms hold
+    assert switching_table["smc-arctan", "sampled"]["torque_total_variation_Nm"] > 1000 * switching_table[
+        "smc-arctan", "continuous"]["torque_total_variation_Nm"]
