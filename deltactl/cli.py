@@ -173,28 +173,34 @@ def _run(args):
         kw["robot"] = robots.setdefault(params, Delta(params))
     done = {}
     t0 = time.perf_counter()
-    for name, kw in runs.items():
-        dest = out if args.command == "simulate" else out / name
-        try:
-            res = simulate(name, **kw)
-        except SimulationDiverged as exc:
-            write_run(dest, exc.result, prov)
-            raise ValueError(f"{name}: {exc}; partial results in {dest} (marked incomplete)") from None
-        except KeyboardInterrupt:
-            kept = ", ".join(done) or "none"
-            print(f"deltactl: interrupted during {name}; kept finished controllers: {kept}",
-                  file=sys.stderr)
-            raise
-        write_run(dest, res, prov)
-        done[name] = res
-        m = res.metrics
-        print(f"{name:6s} rms joint error {m['rms_joint_error_rad']:.3e} rad, "
-              f"max |u| {m['max_abs_torque_Nm']:.2f} N m, "
-              f"torque TV {m['torque_total_variation_Nm']:.4g} N m, sim {m['wall_time_s']:.3f} s -> {dest}")
-    if args.command == "compare":
-        write_comparison(out, done, prov)
-        print(f"comparison: {out / 'comparison.md'}, {out / 'comparison.png'} "
-              f"({time.perf_counter() - t0:.2f} s)")
+    current = None
+    try:
+        for name, kw in runs.items():
+            current = name
+            dest = out if args.command == "simulate" else out / name
+            try:
+                res = simulate(name, **kw)
+            except SimulationDiverged as exc:
+                write_run(dest, exc.result, prov)
+                raise ValueError(f"{name}: {exc}; partial results in {dest} (marked incomplete)") from None
+            write_run(dest, res, prov)
+            done[name] = res
+            m = res.metrics
+            print(f"{name:6s} rms joint error {m['rms_joint_error_rad']:.3e} rad, "
+                  f"max |u| {m['max_abs_torque_Nm']:.2f} N m, "
+                  f"torque TV {m['torque_total_variation_Nm']:.4g} N m, sim {m['wall_time_s']:.3f} s -> {dest}")
+        if args.command == "compare":
+            current = "the comparison files"
+            write_comparison(out, done, prov)
+            print(f"comparison: {out / 'comparison.md'}, {out / 'comparison.png'} "
+                  f"({time.perf_counter() - t0:.2f} s)")
+    except KeyboardInterrupt:
+        # Folders are renamed into place whole, so what exists on disk is complete.
+        kept = [c for c in controllers
+                if ((out if args.command == "simulate" else out / c) / "metrics.json").exists()]
+        print(f"deltactl: interrupted during {current}; kept finished results: {', '.join(kept) or 'none'}",
+              file=sys.stderr)
+        raise
 
 
 def main(argv=None):

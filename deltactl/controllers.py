@@ -74,6 +74,9 @@ class CTC:
     def gains_vector(self):
         return np.concatenate([self.Kp, self.Kd])
 
+    def check_stiffness(self, h, min_mass_eig):
+        """Nothing to check: CTC has no switching gain."""
+
     def describe(self):
         return {"Kp": self.Kp.tolist(), "Kd": self.Kd.tolist()}
 
@@ -169,6 +172,9 @@ class NNSMC:
         self.centres = _diag3("centres", self.centres, positive=False)
         if self.form not in ("paper", "textbook"):
             raise ValueError(f"form={self.form!r}: choose 'paper' or 'textbook'")
+
+    def check_stiffness(self, h, min_mass_eig):
+        """Nothing to check: the unit-vector term is bounded, not a gain on s."""
 
     @property
     def kappa(self):

@@ -122,7 +122,7 @@ def write_comparison(out, results, provenance):
         (tmp / "comparison.json").write_text(json.dumps(table, indent=2) + "\n")
         (tmp / "comparison.md").write_text(comparison_markdown(results, LABELS))
         plot_comparison(results, tmp / "comparison.png")
-        for name in COMPARISON_FILES:
+        for name in ("comparison.md", "comparison.png", "comparison.json"):  # the json marks completeness
             os.replace(tmp / name, out / name)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -131,7 +131,7 @@ def write_comparison(out, results, provenance):
 def comparison_markdown(results, labels=None):
     """A Markdown table of the metrics of several runs."""
     labels = labels or {}
-    keys = [k for k in METRIC_KEYS]
+    keys = list(METRIC_KEYS)
     lines = ["| controller | " + " | ".join(keys) + " |", "|---|" + "---:|" * len(keys)]
     for name, res in results.items():
         cells = [f"{res.metrics[k]:.4g}" for k in keys]

@@ -324,8 +324,7 @@ class Plan:
         if engine not in ("compiled", "python"):
             raise ValueError(f"engine={engine!r}: choose 'compiled' or 'python'")
         d_half, dist_desc = self.disturbance(disturbance)
-        if hasattr(ctrl, "check_stiffness"):
-            ctrl.check_stiffness(self.h, self._min_mass_eig(params))
+        ctrl.check_stiffness(self.h, self._min_mass_eig(params))
         n, n_sub, k_out, h, lib = self.n, self.n_sub, self.k_out, self.h, self.robot.library
         p, ph, g = params.as_vector(), model_params.as_vector(), ctrl.gains_vector()
         ref = self.ref

@@ -11,6 +11,8 @@ coordinates and ``R`` stay intermediate quantities; CasADi's SX graph shares the
 between outputs.
 """
 
+import functools
+
 import casadi as ca
 import sympy as sp
 
@@ -295,16 +297,13 @@ class ReducedModel:
 
     def __init__(self, theta, dtheta, p):
         B = self.builder = _Builder(p)
-        q, dq, w = ca.SX.sym("q", 12), ca.SX.sym("dq", 12), ca.SX.sym("w", 3)
-        Rq = B.separation_matrix(q)
-        self._R = ca.Function("R", [q, p], [Rq])
-        self._dR = ca.Function("dR", [q, dq, p], [ca.reshape(ca.jtimes(ca.vec(Rq), q, dq), 12, 3)])
+        # The redundant model as functions of any (q, dq), inlined where called.
+        q, dq = self._qs = ca.SX.sym("q", 12), ca.SX.sym("dq", 12)
         self._M = ca.Function("M", [q, p], [B.full_mass_matrix(q)])
         self._C = ca.Function("C", [q, dq, p], [B.full_coriolis(q, dq)])
         self._c = ca.Function("c", [q, dq, p], [B.full_coriolis_vector(q, dq)])
         self._g = ca.Function("g", [q, p], [B.full_gravity(q)])
         self._V = ca.Function("V", [q, p], [B.potential(q)])
-        del w
 
         self.theta, self.dtheta, self.p = theta, dtheta, p
         self.x = B.fk(theta)
@@ -321,6 +320,19 @@ class ReducedModel:
         self.D = B.P["damping"] * ca.SX.eye(3)
         self.J = self.R[X, :]
         self.V = self._V(self.q, p)
+
+    @functools.cached_property
+    def _R(self):
+        """R of any q (for the derive checks)."""
+        q, _ = self._qs
+        return ca.Function("R", [q, self.p], [self.builder.separation_matrix(q)])
+
+    @functools.cached_property
+    def _dR(self):
+        """dR/dt of any (q, dq) by automatic differentiation (for the derive checks)."""
+        q, dq = self._qs
+        Rq = self.builder.separation_matrix(q)
+        return ca.Function("dR", [q, dq, self.p], [ca.reshape(ca.jtimes(ca.vec(Rq), q, dq), 12, 3)])
 
     def dR_times(self, w):
         """``dR/dt w`` along the motion (12), structured (see ``_Builder.second_order``)."""

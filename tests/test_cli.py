@@ -310,7 +310,8 @@ def test_ctrl_c_during_compare_keeps_finished_controllers(tmp_path):
     else:
         assert proc.returncode == 130, err
         assert "interrupted" in err and "Traceback" not in err
-        assert not (out / "comparison.json").exists()
+        if (out / "comparison.json").exists():  # interrupted after the last rename: all there
+            assert (out / "comparison.md").exists() and (out / "comparison.png").exists()
     for c in ("ctc", "smc", "nnsmc"):
         d = out / c
         if d.exists():  # a folder is whole or absent
