@@ -20,13 +20,17 @@ from deltactl.simulation import disturbance_torque  # noqa: E402
 from deltactl.trajectory import PaperCircle, joint_reference  # noqa: E402
 
 
-def best_of(f, repeat):
-    times = []
+def best_of(f, repeat, key=None):
+    """The fastest of ``repeat`` calls: (its wall time, its result); ``key(result)`` times it instead."""
+    best = None
     for _ in range(repeat):
         t0 = time.perf_counter()
         out = f()
-        times.append(time.perf_counter() - t0)
-    return min(times), out
+        wall = time.perf_counter() - t0
+        score = key(out) if key else wall
+        if best is None or score < best[0]:
+            best = (score, wall, out)
+    return best[1], best[2]
 
 
 def lambdify_ctc_loop(robot, duration, h=1e-4):
@@ -83,7 +87,8 @@ def main(argv=None):
     loop_total, study_total = 0.0, 0.0
     per_step = {}
     for c in ("ctc", "smc", "nnsmc"):
-        wall, res = best_of(lambda c=c: simulate(c, robot=robot), args.repeat)
+        wall, res = best_of(lambda c=c: simulate(c, robot=robot), args.repeat,
+                            key=lambda r: r.metrics["wall_time_s"])
         loop = res.metrics["wall_time_s"]
         per_step[c] = loop / n_paper * 1e6
         loop_total += loop
@@ -97,7 +102,7 @@ def main(argv=None):
     py_step = {}
     for c in ("ctc", "smc", "nnsmc"):
         _, res = best_of(lambda c=c: simulate(c, robot=robot, duration=args.python_duration, engine="python"),
-                         max(1, args.repeat // 2))
+                         max(1, args.repeat // 2), key=lambda r: r.metrics["wall_time_s"])
         py_step[c] = res.metrics["wall_time_s"] / n_py * 1e6
         ref = simulate(c, robot=robot, duration=args.python_duration)
         agree = np.max(np.abs(ref.theta - res.theta))
