@@ -15,13 +15,13 @@ LABELS = {"ctc": "CTC + PD", "smc": "SMC", "nnsmc": "NN-SMC"}
 def plot_run(res, path, title=None):
     """(a) platform path, desired vs actual, in 3-D; (b) tracking errors; (c) torques."""
     fig = plt.figure(figsize=(13, 8.5), layout="constrained")
-    gs = fig.add_gridspec(3, 2, width_ratios=[1.1, 1.4])
+    gs = fig.add_gridspec(3, 2, width_ratios=[1.25, 1.4])
     ax = fig.add_subplot(gs[:, 0], projection="3d")
     ax.plot(*res.x_d.T, "k--", lw=1.2, label="desired")
     ax.plot(*res.x.T, "C3", lw=1.0, label="actual")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m, down)")
+    ax.set_zlabel("z (m, down)", labelpad=4)
     # Equal scales: a 1e-5 m wobble in z must not look like the circle's size.
     span = max(np.ptp(res.x_d[:, 0]), np.ptp(res.x_d[:, 1]), 1e-3)
     zc = float(np.mean(res.x_d[:, 2]))
@@ -60,9 +60,9 @@ def plot_comparison(results, path):
     fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True, layout="constrained")
     for name, res in results.items():
         lab = LABELS.get(name, name)
-        axes[0].semilogy(res.t, np.maximum(np.linalg.norm(res.theta - res.theta_d, axis=1), 1e-16),
-                         lw=0.9, label=lab)
-        axes[1].semilogy(res.t, np.maximum(np.linalg.norm(res.x - res.x_d, axis=1), 1e-16), lw=0.9, label=lab)
+        # from the second sample on: every run starts exactly on the trajectory (error 0)
+        axes[0].semilogy(res.t[1:], np.linalg.norm(res.theta - res.theta_d, axis=1)[1:], lw=0.9, label=lab)
+        axes[1].semilogy(res.t[1:], np.linalg.norm(res.x - res.x_d, axis=1)[1:], lw=0.9, label=lab)
         axes[2].plot(res.t, res.u[:, 0], lw=0.6, label=f"{lab}, $u_1$")
     axes[0].set_ylabel("|θ − θ_d| (rad)")
     axes[1].set_ylabel("|x − x_d| (m)")
