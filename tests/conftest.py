@@ -22,6 +22,29 @@ def rng():
     return np.random.default_rng(12345)
 
 
+_MEASURED = {}
+
+
+@pytest.fixture
+def measured():
+    """``measured(label, value, unit)``: keep the worst value per label for the end-of-run report."""
+
+    def record(label, value, unit=""):
+        old = _MEASURED.get(label, (-np.inf, unit))[0]
+        _MEASURED[label] = (max(old, float(value)), unit)
+
+    return record
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Print the figures the validation tests measured (the README quotes these)."""
+    if _MEASURED:
+        terminalreporter.section("measured figures (worst case per label)")
+        for label in sorted(_MEASURED):
+            value, unit = _MEASURED[label]
+            terminalreporter.write_line(f"{label:64s} {value:9.2e} {unit}")
+
+
 def random_reachable(robot, rng, n, box=((-0.45, 0.45), (-0.45, 0.45), (0.5, 0.9)), max_cond=200.0):
     """``n`` reachable, well-conditioned joint configurations (N, 3), drawn via IK of a box."""
     out = []

@@ -94,10 +94,11 @@ def test_energy_T_is_quadratic_form_of_mass_matrix(robot, states):
     assert rel_err(T, want) < 1e-13
 
 
-def test_kinetic_energy_by_hand(robot, states):
+def test_kinetic_energy_by_hand(robot, states, measured):
     theta, dtheta, _ = states
     T, _ = robot.energy(theta, dtheta)
     err = rel_err(T, kinetic_by_hand(robot, theta, dtheta))
+    measured("kinetic energy vs bodies' energies by hand (relative)", err)
     assert err < 1e-8, f"T vs hand-built kinetic energy: relative error {err:.3g}"
 
 
@@ -189,7 +190,7 @@ def test_inverse_of_forward_dynamics(robot, damped, states):
         assert rel_err(want, u) < 1e-10
 
 
-def test_forward_dynamics_by_lagrange_from_energy(robot, damped, states):
+def test_forward_dynamics_by_lagrange_from_energy(robot, damped, states, measured):
     """d/dt(dT/ddtheta) - dT/dtheta + dV/dtheta + D dtheta = u, every term from ``energy`` alone.
 
     ``M`` by polarisation of T, ``Mdot`` by central differences of it along dtheta,
@@ -205,6 +206,7 @@ def test_forward_dynamics_by_lagrange_from_energy(robot, damped, states):
         rhs = u - d * dtheta - np.einsum("nij,nj->ni", Md, dtheta) + dT - dV
         dd = np.linalg.solve(M, rhs[..., None])[..., 0]
         err = rel_err(r.forward_dynamics(theta, dtheta, u), dd)
+        measured("forward_dynamics vs Lagrange's equations from energy by FD (relative)", err)
         assert err < 1e-6, f"forward_dynamics vs Lagrange from energy (damping {d}): {err:.3g}"
         # The Coriolis vector is Mdot dtheta - dT/dtheta (Christoffel form).
         assert rel_err(r.coriolis_vector(theta, dtheta), np.einsum("nij,nj->ni", Md, dtheta) - dT) < 1e-6

@@ -53,13 +53,14 @@ CONSERVATIVE = [
 
 
 @pytest.mark.parametrize("x0, dtheta0, g, T", CONSERVATIVE)
-def test_energy_is_conserved_without_torque_and_damping(x0, dtheta0, g, T):
+def test_energy_is_conserved_without_torque_and_damping(x0, dtheta0, g, T, measured, request):
     robot = Delta(Params(g=g, damping=0.0))
     theta, dtheta, T_kin, V, _ = _integrate(robot, x0, dtheta0, T)
     E = T_kin + V
     assert np.ptp(theta, axis=0).max() > 0.1
     assert np.ptp(dtheta, axis=0).max() > 0.1  # the velocities, and M_theta, really change
     drift = np.max(np.abs(E - E[0]))
+    measured(f"energy drift, unforced and undamped, {request.node.callspec.id}", drift, "J")
     assert drift < DRIFT_J, f"energy drift {drift:.3g} J"
 
 

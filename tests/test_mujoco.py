@@ -160,7 +160,7 @@ def test_configuration_sits_on_the_loop_closure_manifold(robot, mj, reachable, r
 
 
 @pytest.mark.parametrize("params", [Params.paper(), *OTHER_PARAMS])
-def test_projected_mass_matrix_and_gravity(params, reachable, rng):
+def test_projected_mass_matrix_and_gravity(params, reachable, rng, measured):
     robot, sim = Delta(params), MjDelta(params)
     for theta in _configs(robot, reachable, rng):
         R = sim.set_state(robot, theta)
@@ -169,6 +169,8 @@ def test_projected_mass_matrix_and_gravity(params, reachable, rng):
         assert _rel(R[-3:], robot.jacobian(theta)) < STATIC_RTOL
         M_red = R.T @ sim.full_mass_matrix() @ R
         g_red = R.T @ sim.data.qfrc_bias  # qvel = 0: gravity only
+        measured("MuJoCo projected mass matrix vs mass_matrix (relative)", _rel(M_red, robot.mass_matrix(theta)))
+        measured("MuJoCo projected gravity vs gravity (relative)", _rel(g_red, robot.gravity(theta)))
         assert _rel(M_red, robot.mass_matrix(theta)) < STATIC_RTOL
         assert _rel(g_red, robot.gravity(theta)) < STATIC_RTOL
 
@@ -280,7 +282,7 @@ def _simulate(sim, robot, theta0, torque, T, dt, every=50):
 
 
 @pytest.mark.parametrize("x0, make_torque, damping, tol", DYNAMIC_CASES)
-def test_mujoco_trajectory_matches_reduced_model(x0, make_torque, damping, tol):
+def test_mujoco_trajectory_matches_reduced_model(x0, make_torque, damping, tol, measured, request):
     T, dt = 0.5, 1e-4
     params = Params(damping=damping)
     robot, sim = Delta(params), MjDelta(params, timestep=dt)
@@ -289,6 +291,7 @@ def test_mujoco_trajectory_matches_reduced_model(x0, make_torque, damping, tol):
     ref = _reduced_solution(robot, theta0, torque, T)
     t, theta, viol, spin = _simulate(sim, robot, theta0, torque, T, dt)
     err = np.max(np.abs(theta - ref.sol(t)[:3].T))
+    measured(f"MuJoCo theta(t) over 0.5 s, {request.node.callspec.id}", err, "rad")
     assert np.ptp(ref.y[:3], axis=1).max() > 0.2  # the robot actually moved
     assert err <= tol, f"max |theta_mj - theta_ref| = {err:.3g} rad"
     assert viol < 1e-6, f"loop-closure violation {viol:.3g} m"

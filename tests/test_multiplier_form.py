@@ -76,7 +76,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("x0, dtheta0, damping", CASES)
-def test_multiplier_form_matches_reduced_model(x0, dtheta0, damping):
+def test_multiplier_form_matches_reduced_model(x0, dtheta0, damping, measured):
     robot = Delta(Params(damping=damping))
     theta0, dtheta0 = robot.ik(x0), np.asarray(dtheta0, float)
     torque = _torque(robot, theta0)
@@ -90,6 +90,7 @@ def test_multiplier_form_matches_reduced_model(x0, dtheta0, damping):
 
     assert np.ptp(ref[:3], axis=1).max() > 0.1  # the robot moved
     err = np.max(np.abs(sol.y[:3] - ref[:3]))
+    measured("multiplier form (eq. 1, Baumgarte) vs reduced ODE, theta over 1 s", err, "rad")
     # required: <= 1e-7 rad; measured ~1e-11 rad (both integrations at rtol 1e-11)
     assert err <= 1e-9, f"max |theta_dae - theta_reduced| = {err:.3g} rad"
     derr = np.max(np.abs(sol.y[12:15] - ref[3:]))

@@ -88,15 +88,16 @@ def _closed_loop_ode(controller):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", [SMC(switching="arctan")], ids=["smc-arctan"])
-def test_rk4_within_1e6_of_cvodes_smooth_loops_smc(robot, params, controller):
-    _check_against_cvodes(robot, params, controller)
+def test_rk4_within_1e6_of_cvodes_smooth_loops_smc(robot, params, controller, measured):
+    measured("RK4 (h = 0.1 ms) vs CVODES (rtol 1e-10), arctan SMC, 2 s",
+             _check_against_cvodes(robot, params, controller), "rad")
 
 
 @pytest.mark.slow
-def test_rk4_within_1e6_of_cvodes_ctc(robot, params):
+def test_rk4_within_1e6_of_cvodes_ctc(robot, params, measured):
     from deltactl.controllers import CTC
 
-    _check_against_cvodes(robot, params, CTC())
+    measured("RK4 (h = 0.1 ms) vs CVODES (rtol 1e-10), CTC, 2 s", _check_against_cvodes(robot, params, CTC()), "rad")
 
 
 def _check_against_cvodes(robot, params, controller):
@@ -110,6 +111,7 @@ def _check_against_cvodes(robot, params, controller):
     xf = np.asarray(F(x0=X0, p=pv)["xf"]).T
     err = np.max(np.abs(xf[:, :3] - res.theta[1:]))
     assert err < 1e-6, f"RK4 vs CVODES: {err:.3g} rad"
+    return err
 
 
 def test_divergence_stops_with_time_and_keeps_samples(robot):
