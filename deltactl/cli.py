@@ -48,7 +48,7 @@ def _gain(text):
     return vals[0] if len(vals) == 1 else vals
 
 
-def _positive(text):
+def _number(text):
     try:
         v = float(text)
     except ValueError:
@@ -57,22 +57,22 @@ def _positive(text):
 
 
 def _common(p):
-    p.add_argument("--duration", type=_positive, default=2.0, help="simulated time, s (default 2)")
-    p.add_argument("--mismatch", type=_positive, default=1.3,
+    p.add_argument("--duration", type=_number, default=2.0, help="simulated time, s (default 2)")
+    p.add_argument("--mismatch", type=_number, default=1.3,
                    help="controllers' masses and inertias = robot's x this (default 1.3)")
     p.add_argument("--no-disturbance", action="store_true", help="switch the joint disturbance off")
-    p.add_argument("--disturbance-scale", type=_positive, default=1.0,
+    p.add_argument("--disturbance-scale", type=_number, default=1.0,
                    help="amplitude of [sin 20t, cos 20t, sin 20t] N m (default 1)")
-    p.add_argument("--h", type=_positive, default=1e-4, help="RK4 step, s (default 1e-4)")
+    p.add_argument("--h", type=_number, default=1e-4, help="RK4 step, s (default 1e-4)")
     p.add_argument("--mode", choices=("continuous", "sampled"), default="continuous",
                    help="control law inside the ODE (default) or zero-order hold")
-    p.add_argument("--control-rate", type=_positive, default=1000.0,
+    p.add_argument("--control-rate", type=_number, default=1000.0,
                    help="sampled-mode control rate, Hz (default 1000)")
-    p.add_argument("--output-rate", type=_positive, default=1000.0,
+    p.add_argument("--output-rate", type=_number, default=1000.0,
                    help="rate of the written samples, Hz (default 1000)")
     p.add_argument("--switching", choices=("sgn", "arctan"), default="sgn",
                    help="SMC switching function (default sgn, as eq. 17 prints it)")
-    p.add_argument("--arctan-c", type=_positive, default=DEFAULT_ARCTAN_C,
+    p.add_argument("--arctan-c", type=_number, default=DEFAULT_ARCTAN_C,
                    help=f"c of (2/pi) atan(c s) (default {DEFAULT_ARCTAN_C:g})")
     p.add_argument("--nn-form", choices=("paper", "textbook"), default="paper",
                    help="NN-SMC weight term (1+eta) W sigma as printed, or W sigma")

@@ -124,6 +124,9 @@ class SMC:
     def check_stiffness(self, h, min_mass_eig):
         """Refuse an arctan switching too stiff for an explicit RK4 step ``h`` (s).
 
+        ``min_mass_eig()`` returns the smallest eigenvalue of the plant's
+        M_theta along the reference (kg m^2); it is called only when needed.
+
         Raises
         ------
         ValueError
@@ -131,6 +134,7 @@ class SMC:
         """
         if self.switching != "arctan":
             return
+        min_mass_eig = min_mass_eig()
         hl = h * float(np.max(self.Ks)) * self.c * (2 / math.pi) / min_mass_eig
         if hl > MAX_H_LAMBDA:
             c_max = MAX_H_LAMBDA * min_mass_eig / (h * float(np.max(self.Ks)) * 2 / math.pi)

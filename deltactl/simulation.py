@@ -285,8 +285,14 @@ class Plan:
         M = M.reshape(3, len(th), 3).transpose(1, 0, 2)
         return float(np.min(np.linalg.eigvalsh(M)))
 
+    @functools.cached_property
+    def d_unit(self):
+        """The paper's joint disturbance at every stage time, (2n+1, 3) N m, scale 1."""
+        return disturbance_torque(self.t_half)
+
     def disturbance(self, disturbance):
-        """Joint disturbance at every stage time, (2n+1, 3), and its description."""
+        """A callable's joint disturbance at every stage time (2n+1, 3), or None for a scale
+        of :attr:`d_unit`; and the description (``"callable"`` or the scale)."""
         if callable(disturbance):
             d = np.asarray(disturbance(self.t_half), float)
             if d.shape != (len(self.t_half), 3) or not np.all(np.isfinite(d)):
@@ -298,7 +304,7 @@ class Plan:
             raise ValueError(f"disturbance={disturbance!r}: give True/False, a scale or f(t)") from None
         if not math.isfinite(scale):
             raise ValueError(f"disturbance scale {disturbance!r} is not finite")
-        return disturbance_torque(self.t_half, scale), scale
+        return None, scale  # the paper's disturbance: scale times self.d_unit
 
     def run(self, ctrl, model_params, disturbance=True, params=None, engine="compiled"):
         """Run one closed loop; return a :class:`SimulationResult` (``complete`` False on divergence).
@@ -324,17 +330,17 @@ class Plan:
         if engine not in ("compiled", "python"):
             raise ValueError(f"engine={engine!r}: choose 'compiled' or 'python'")
         d_half, dist_desc = self.disturbance(disturbance)
-        ctrl.check_stiffness(self.h, self._min_mass_eig(params))
+        ctrl.check_stiffness(self.h, lambda: self._min_mass_eig(params))
         n, n_sub, k_out, h, lib = self.n, self.n_sub, self.k_out, self.h, self.robot.library
         p, ph, g = params.as_vector(), model_params.as_vector(), ctrl.gains_vector()
         ref = self.ref
         X0 = np.concatenate([ref.theta[0], ref.dtheta[0], np.zeros(9)])
-        d_steps = d_half[self.stage].T
-        if engine == "compiled":  # the paper's disturbance is a scale times one cached array
-            if dist_desc == "callable":
-                d_dm = ca.DM(d_steps)
-            else:
-                d_dm = self._as_dm("d_unit", disturbance_torque(self.t_half)[self.stage].T) * dist_desc
+        if d_half is None:  # a scale of the paper's disturbance: one cached array for every run
+            d_steps = None if engine == "compiled" else dist_desc * self.d_unit[self.stage].T
+            d_dm = self._as_dm("d_unit", self.d_unit[self.stage].T) * dist_desc
+        else:
+            d_steps = d_half[self.stage].T
+            d_dm = ca.DM(d_steps) if engine == "compiled" else None
         n_out = n // k_out
         if engine == "compiled":  # convert inputs and build the chained loops before the clock starts
             ref_dm = self._as_dm("ref_steps" if self.mode == "continuous" else "ref_periods",
