@@ -48,13 +48,15 @@ def check_folder(out):
     ------
     InvalidInput
         One line: ``out`` is a file or cannot be written, holds results of
-        ``deltactl simulate`` or ``compare``, or holds anything else a sweep did not write.
+        ``deltactl simulate``, ``compare`` or ``plan``, or anything else a sweep did not write.
     """
     check_writable(out, "the sweep")
     out = Path(out)
     if not out.is_dir():
         return
     foreign = [e for e in foreign_entries(out, LAYOUT) if not (_PARTIAL.fullmatch(e.name) and e.is_file())]
+    if (out / "plan.json").is_file():
+        raise InvalidInput(f"{out} holds the results of `deltactl plan`, not a sweep; choose another --out")
     for entry in foreign:
         if entry.name in RUN_FILES or (entry.is_dir() and (entry / "metrics.json").exists()):
             raise InvalidInput(f"{out} holds {entry.name}, results of `deltactl simulate` or `compare`, "

@@ -159,7 +159,7 @@ RUN_RESULTS = ["metrics.json", "trajectory.csv", "figure.png", "comparison.json"
 OTHER = ["notes.txt", "data/raw.csv", "samples.csv/", ".hidden"]
 
 
-@pytest.mark.parametrize("entry", RUN_RESULTS + OTHER)
+@pytest.mark.parametrize("entry", [*RUN_RESULTS, "plan.json", *OTHER])
 def test_a_folder_that_is_not_a_sweep_is_refused(capsys, tmp_path, entry):
     out = tmp_path / "sw"
     path = out / entry.rstrip("/")
@@ -169,7 +169,9 @@ def test_a_folder_that_is_not_a_sweep_is_refused(capsys, tmp_path, entry):
     else:
         path.write_text("{}")
     code, _, err = cli(capsys, "--samples", 1, "--controllers", "ctc", *SERIAL, "--out", out)
-    if entry in RUN_RESULTS:
+    if entry == "plan.json":
+        one_line_error(code, err, "holds the results of `deltactl plan`, not a sweep; choose another --out")
+    elif entry in RUN_RESULTS:
         one_line_error(code, err, f"holds {entry.split('/')[0]}, results of `deltactl simulate` or `compare`")
     else:
         one_line_error(code, err, "deltactl's sweep did not write; choose another --out")
