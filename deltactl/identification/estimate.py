@@ -123,7 +123,10 @@ def weighted_least_squares(Y, u, correlation=(1.0,)):
     W, z = Wj.reshape(-1, p), zj.reshape(-1)
     beta = np.linalg.lstsq(W, z, rcond=None)[0]
     s2 = float(np.sum((z - W @ beta) ** 2) / max(1, len(z) - p))
-    info_inv = np.linalg.inv(W.T @ W)
+    try:
+        info_inv = np.linalg.inv(W.T @ W)
+    except np.linalg.LinAlgError:  # exactly singular (a log that never moves): the caller's excitation check refuses it
+        info_inv = np.linalg.pinv(W.T @ W)
     middle = W.T @ W
     for lag, rho in enumerate(correlation[1:n], start=1):  # W^T R W with R the rows' correlation
         cross = np.einsum("ijk,ijl->kl", Wj[:-lag], Wj[lag:])

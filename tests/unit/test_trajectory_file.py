@@ -100,10 +100,12 @@ class _Splines(Trajectory):
 
 
 def test_scipy_gcv_spline_fails_it_and_the_fit_here_does_not(tmp_path):
-    """make_smoothing_spline(lam=None) searched lam on (0, N) linearly: 501 rows at 1 kHz came out 6 cm off."""
+    """make_smoothing_spline(lam=None) over-smooths 501 exact rows at 1 kHz: 0.83 mm off with scipy
+    1.14-1.17 on numpy 2.2-2.4 here, 6 cm with an earlier build (its GCV search of lam is
+    ill-conditioned); the fit here passes within 1e-11 m."""
     t, rows = _circle(501)
     old = _Splines([make_smoothing_spline(t, rows[:, i]) for i in (1, 2, 3)])
-    assert _errors(old, t)["points"] > 1e-2
+    assert _errors(old, t)["points"] > 1e-4
     _assert_faithful(CsvTrajectory(_write(tmp_path / "c.csv", rows)), t)
 
 
