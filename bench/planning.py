@@ -9,9 +9,11 @@
 2. The controllers following the cycles with 1 kg of payload (the optimal one and the better
    baseline) through ``trajectory.csv`` as ``deltactl simulate --trajectory`` reads it, with the
    study's 30 % model mismatch and the robot's joint disturbance, torques saturated at the limit,
-   the law continuous and sampled at 1 kHz (exact state): RMS and peak platform error over the
-   cycle, the platform's distance from the place point when the plan arrives there, the largest
-   torque the controller asked for and the fraction of samples at which it exceeded the limit.
+   the law continuous, sampled at 1 kHz with the exact state, and sampled at 1 kHz with the
+   industrial preset's sensing (20-bit encoder, one count of noise, one period of delay): RMS and
+   peak platform error over the cycle, the platform's distance from the place point when the plan
+   arrives there, the largest torque the controller asked for and the fraction of samples at which
+   it exceeded the limit.
 
 The tables replace the blocks between ``<!-- BEGIN planning:NAME -->`` and ``<!-- END planning:NAME -->``
 in docs/planning.md (``--print`` only prints them).
@@ -34,6 +36,7 @@ from deltactl.planning import make_task, plan_cycle  # noqa: E402
 from deltactl.planning.output import write_plan_files  # noqa: E402
 from deltactl.plotting import label  # noqa: E402
 from deltactl.presets import preset  # noqa: E402
+from deltactl.sensing import Sensing  # noqa: E402
 from deltactl.simulation import run_plan  # noqa: E402
 from deltactl.trajectory import CsvTrajectory  # noqa: E402
 
@@ -41,8 +44,11 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "planning.md"
 ROBOTS = ("paper", "industrial")
 PAYLOADS = (0.0, 0.5, 1.0, 2.0)
 METHODS = ("polynomial", "cycloidal", "optimal")
-CONTROLLERS = ("ctc", "smc", "nnsmc")
+CONTROLLERS = ("ctc", "smc", "nnsmc", "pd", "actc")
 TRACKING_PAYLOAD = 1.0
+#: How the law runs along the cycle: (mode, real sensing?, table label).
+MODES = (("continuous", False, "continuous"), ("sampled", False, "sampled 1 kHz"),
+         ("sampled", True, "1 kHz, encoder, noise, delay"))
 #: A joint rate limit for the industrial robot: a 3000 rpm motor through its 55:1 gearbox (rad/s).
 MOTOR_SPEED_LIMIT = 3000 * 2 * np.pi / 60 / 55
 
@@ -92,7 +98,14 @@ def _table(head, rows, right=()):
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
-def track(plan, csv, controller, mode):
+def real_sensing(params):
+    """The industrial preset's sensing on either robot: a 20-bit encoder on the motor, one count of
+    noise, the 200 Hz velocity filter and one control period of delay."""
+    count = 2 * np.pi / (2 ** 20 * params.gear_ratio)
+    return Sensing(encoder_counts=2 ** 20, noise=count, velocity_cutoff=200.0, delay=1, seed=0)
+
+
+def track(plan, csv, controller, mode, sensed=False):
     """One closed loop along the plan's trajectory.csv; the result and the platform's miss at the place point."""
     pre = preset(plan.task.robot)
     params = plan.task.params
@@ -100,7 +113,8 @@ def track(plan, csv, controller, mode):
     sim = Plan(robot, duration=round(plan.cycle_time_s, 3), trajectory=CsvTrajectory(csv), h=1e-4, mode=mode,
                control_rate=1000.0)
     ctrl = make_controller(controller, pre.gains.get(controller, {}))
-    res = run_plan(sim, ctrl, pre.model_params(params, 1.3), disturbance=pre.disturbance_scale)
+    res = run_plan(sim, ctrl, pre.model_params(params, 1.3), disturbance=pre.disturbance_scale,
+                   sensing=real_sensing(params) if sensed else None)
     k = int(round(plan.cycle.starts[1] * 1000))
     return res, float(np.linalg.norm(res.x[k] - plan.task.place))
 
@@ -116,11 +130,10 @@ def tracking_rows(plans):
                 folder.mkdir()
                 write_plan_files(folder, got[method])
                 for c in CONTROLLERS:
-                    for mode in ("continuous", "sampled"):
-                        res, miss = track(got[method], folder / "trajectory.csv", c, mode)
+                    for mode, sensed, name in MODES:
+                        res, miss = track(got[method], folder / "trajectory.csv", c, mode, sensed)
                         m = res.metrics
-                        rows.append([robot, f"{method} ({got[method].cycle_time_s:.3f} s)", label(c),
-                                     "continuous" if mode == "continuous" else "sampled 1 kHz",
+                        rows.append([robot, f"{method} ({got[method].cycle_time_s:.3f} s)", label(c), name,
                                      f"{1e3 * m['rms_platform_error_m']:.3g}", f"{1e3 * m['max_platform_error_m']:.3g}",
                                      f"{1e3 * miss:.3g}", f"{m['max_abs_commanded_torque_Nm']:.4g}",
                                      f"{m['saturated_fraction']:.2f}", "yes" if res.complete else "no"])

@@ -1,8 +1,8 @@
 """``make real-robot``: the controllers on the industrial Delta, condition by condition (docs/real-robot.md).
 
 The robot is ``--robot industrial`` (:mod:`deltactl.presets`): its task (a 0.2 m circle
-at 1 rev/s), gains (the paper's, torque gains x 50) and disturbance (x 10).  The
-conditions add, one at a time, what a real robot has and the paper's does not:
+at 1 rev/s), gains (the paper's, torque gains x 50: ``deltactl.presets.INDUSTRIAL_GAIN_SCALE``)
+and disturbance (x 10).  The conditions add, one at a time, what a real robot has and the paper's does not:
 
 1. ideal: the industrial geometry and inertia; no drivetrain, no friction, unlimited
    torque, the law inside the ODE with the exact state;
@@ -36,6 +36,8 @@ ROWS = (
     ("SMC, sgn", "smc", {}),
     ("SMC, arctan (c = 10)", "smc", {"switching": "arctan"}),
     ("NN-SMC", "nnsmc", {}),
+    ("PD + gravity", "pd", {}),
+    ("Adaptive CTC", "actc", {}),
 )
 #: Retuned for sampling and delay: the arctan boundary widened (c from 10 down by octaves until the
 #: torque no longer chatters at the limit: c = 2 still gives 2e5 N m of variation, c = 1 does not), and

@@ -102,8 +102,10 @@ def _industrial_model(params, mismatch):
     return dataclasses.replace(params.scaled(mismatch), coulomb_friction=0.0, damping=0.0)
 
 
-#: Gains of the industrial preset: the paper's, with the torque gains (Kpd, Ks, gamma) scaled by the
-#: ratio of the robots' smallest mass-matrix eigenvalues along their tasks (1.669 / 0.031 = 54, rounded).
+#: Gains of the industrial preset: the paper's, with the torque gains (SMC's and NN-SMC's Kpd, Ks, gamma;
+#: PD's Kp, Kd; adaptive CTC's KD) scaled by the ratio of the robots' smallest mass-matrix eigenvalues
+#: along their tasks (1.669 / 0.031 = 54, rounded).  CTC's gains act on accelerations and are kept, as is
+#: adaptive CTC's Gamma (x 50 adapts faster but tracks a planned cycle worse: docs/planning.md).
 INDUSTRIAL_GAIN_SCALE = 50.0
 
 #: Scale of the paper's disturbance for the industrial task: the ratio of the peak task torques by inverse
@@ -122,7 +124,9 @@ PRESETS = {
         name="industrial", params=industrial_params(), model_params=_industrial_model,
         trajectory=PaperCircle(radius=0.2, frequency=1.0, z0=1.1), disturbance_scale=INDUSTRIAL_DISTURBANCE_SCALE,
         gains={"smc": {"Kpd": 10.0 * INDUSTRIAL_GAIN_SCALE, "Ks": 30.0 * INDUSTRIAL_GAIN_SCALE, "arctan_c": 10.0},
-               "nnsmc": {"Kpd": 10.0 * INDUSTRIAL_GAIN_SCALE, "gamma": 20.0 * INDUSTRIAL_GAIN_SCALE}},
+               "nnsmc": {"Kpd": 10.0 * INDUSTRIAL_GAIN_SCALE, "gamma": 20.0 * INDUSTRIAL_GAIN_SCALE},
+               "pd": {"Kp": 20.0 * INDUSTRIAL_GAIN_SCALE, "Kd": 2.0 * INDUSTRIAL_GAIN_SCALE},
+               "actc": {"KD": 10.0 * INDUSTRIAL_GAIN_SCALE}},
         mode="sampled", control_rate=2000.0,
         sensing=Sensing(encoder_counts=2 ** 20, noise=_COUNT, velocity_cutoff=200.0, delay=1, seed=0),
         description="an Autonox24 RL5-1450 Delta: 55:1 gears, Coulomb friction, 400 N m limit, 20-bit "

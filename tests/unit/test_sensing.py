@@ -159,3 +159,22 @@ def test_industrial_preset_runs_its_task_under_its_conditions(tmp_path, capsys):
     from deltactl.presets import preset
 
     assert Params.industrial() == preset("industrial").params
+
+
+def test_industrial_gains_are_the_papers_with_the_torque_gains_scaled():
+    """docs/real-robot.md: rate gains kept, torque gains x INDUSTRIAL_GAIN_SCALE, for every controller."""
+    import numpy as np
+
+    from deltactl.controllers import CONTROLLERS
+    from deltactl.presets import INDUSTRIAL_GAIN_SCALE, preset
+
+    torque_gains = {"ctc": (), "smc": ("Kpd", "Ks"), "nnsmc": ("Kpd", "gamma"), "pd": ("Kp", "Kd"), "actc": ("KD",)}
+    assert set(torque_gains) == set(CONTROLLERS)
+    gains = preset("industrial").gains
+    for name, scaled in torque_gains.items():
+        given = gains.get(name, {})
+        assert set(given) - {"arctan_c"} == set(scaled), name
+        paper = CONTROLLERS[name]()
+        for g in scaled:
+            np.testing.assert_array_equal(CONTROLLERS[name](**given).__dict__[g],
+                                          INDUSTRIAL_GAIN_SCALE * np.asarray(paper.__dict__[g]), err_msg=f"{name}.{g}")
