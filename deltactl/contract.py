@@ -163,7 +163,8 @@ GAINS = {
     "nnsmc": (("Lambda", 3), ("Kpd", 3), ("eta", 1), ("gamma", 1), ("rbf_width", 3),
               ("rbf_centre", 3), ("kappa", 1)),
     "pd": (("Kp", 3), ("Kd", 3)),
-    "actc": (("Lambda", 3), ("KD", 3), ("Gamma", len(REGRESSOR_NAMES)), ("pi_min", len(REGRESSOR_NAMES))),
+    "actc": (("Lambda", 3), ("KD", 3), ("Gamma", len(REGRESSOR_NAMES)), ("pi_min", len(REGRESSOR_NAMES)),
+             ("adapt_limit", 1)),
 }
 CONTROLLER_NAMES = tuple(GAINS)
 

@@ -250,6 +250,10 @@ class ACTC(_Controller):
         masses and inertias, 0 for the reflected inertia and the friction.
     min_fraction : float
         See ``pi_min``.
+    adapt_limit : float, optional
+        Commanded torque (N m) above which, on any joint, the estimates hold (anti-windup: a
+        saturated drive does not apply the law's torque, and adapting on ``s`` then makes the
+        estimates drift); default the controllers' model's ``torque_limit`` (``inf``: never).
     """
 
     Lambda: object = 20.0
@@ -257,6 +261,7 @@ class ACTC(_Controller):
     Gamma: object = (0.5, 0.5, 0.5, 0.02, 0.02, 0.02, 0.02, 0.5)
     pi_min: object = None
     min_fraction: float = 0.05
+    adapt_limit: object = None
     name = "actc"
 
     def __post_init__(self):
@@ -268,6 +273,9 @@ class ACTC(_Controller):
         self.Gamma = _vector(self.Gamma, "gain Gamma", n, minimum=0.0)
         self.pi_min = None if self.pi_min is None else _vector(self.pi_min, "pi_min", n)
         self.min_fraction = nonnegative(self.min_fraction, "min_fraction")
+        if self.adapt_limit is not None:
+            inf = isinstance(self.adapt_limit, (int, float, np.floating)) and self.adapt_limit == math.inf
+            self.adapt_limit = math.inf if inf else positive(self.adapt_limit, "gain adapt_limit")
 
     def initial_state(self, model_params):
         from .contract import regressor_values
@@ -283,8 +291,10 @@ class ACTC(_Controller):
     def gain_blocks(self, model_params=None):
         from .params import Params
 
-        bounds = self._bounds(model_params if model_params is not None else Params.paper())
-        return {"Lambda": self.Lambda, "KD": self.KD, "Gamma": self.Gamma, "pi_min": bounds}
+        model = model_params if model_params is not None else Params.paper()
+        limit = model.torque_limit if self.adapt_limit is None else self.adapt_limit
+        return {"Lambda": self.Lambda, "KD": self.KD, "Gamma": self.Gamma, "pi_min": self._bounds(model),
+                "adapt_limit": limit}
 
     def gains_for(self, model_params):
         from .contract import GAINS

@@ -112,7 +112,9 @@ def _adaptive_law(m, pi_hat, e, de, ref, G):
     """Slotine-Li adaptive computed torque: ``u = Y(theta, dtheta, v, a) pi_hat - KD s``, ``dpi_hat = -Gamma Y' s``.
 
     ``s = de + Lambda e``, ``v = dtheta_d - Lambda e``, ``a = ddtheta_d - Lambda de``; an
-    estimate at its lower bound ``pi_min`` does not move further down (projection).
+    estimate at its lower bound ``pi_min`` does not move further down (projection), and no
+    estimate moves while a commanded torque exceeds ``adapt_limit`` (anti-windup: the drive
+    does not apply ``u`` then, so ``s`` no longer measures the parameter error).
     """
     _, dth_d, ddth_d = ref
     lam = G["Lambda"]
@@ -120,7 +122,7 @@ def _adaptive_law(m, pi_hat, e, de, ref, G):
     Y = slotine_li_regressor(m.theta, m.dtheta, dth_d - lam * e, ddth_d - lam * de, m.p)
     u = ca.mtimes(Y, pi_hat) - G["KD"] * s
     rate = -G["Gamma"] * ca.mtimes(Y.T, s)
-    held = ca.logic_and(pi_hat <= G["pi_min"], rate < 0)
+    held = ca.logic_or(ca.logic_and(pi_hat <= G["pi_min"], rate < 0), ca.mmax(ca.fabs(u)) > G["adapt_limit"])
     return u, ca.if_else(held, 0, rate)
 
 

@@ -18,7 +18,7 @@
  *   smc: [Lambda1, Lambda2, Lambda3, Kpd1, Kpd2, Kpd3, Ks1, Ks2, Ks3, arctan_c]
  *   nnsmc: [Lambda1, Lambda2, Lambda3, Kpd1, Kpd2, Kpd3, eta, gamma, rbf_width1, rbf_width2, rbf_width3, rbf_centre1, rbf_centre2, rbf_centre3, kappa]
  *   pd: [Kp1, Kp2, Kp3, Kd1, Kd2, Kd3]
- *   actc: [Lambda1, Lambda2, Lambda3, KD1, KD2, KD3, Gamma1, Gamma2, Gamma3, Gamma4, Gamma5, Gamma6, Gamma7, Gamma8, pi_min1, pi_min2, pi_min3, pi_min4, pi_min5, pi_min6, pi_min7, pi_min8]
+ *   actc: [Lambda1, Lambda2, Lambda3, KD1, KD2, KD3, Gamma1, Gamma2, Gamma3, Gamma4, Gamma5, Gamma6, Gamma7, Gamma8, pi_min1, pi_min2, pi_min3, pi_min4, pi_min5, pi_min6, pi_min7, pi_min8, adapt_limit]
  *
  * Functions (inputs -> outputs, shapes rows x cols):
  *   fk(theta[3x1], p[16x1]) -> x[3x1]
@@ -103,11 +103,11 @@
  *       one RK4 step of the continuous-mode PD closed loop
  *   block_pd(X[6x1], ref[9x20], ref_end[9x1], d[3x20], d_end[3x1], p[16x1], p_hat[16x1], gains[6x1], h[1x1], u_limit[1x1]) -> X_next[6x1], u[3x1]
  *       10 chained step_pd: state after, torque at the start
- *   control_actc(X[14x1], ref[9x1], p_hat[16x1], gains[22x1]) -> u[3x1], dz[8x1]
+ *   control_actc(X[14x1], ref[9x1], p_hat[16x1], gains[23x1]) -> u[3x1], dz[8x1]
  *       Slotine-Li adaptive computed torque: u, and the rate of the estimate pi_hat
- *   step_actc(X[14x1], ref[9x3], d[3x3], p[16x1], p_hat[16x1], gains[22x1], h[1x1], u_limit[1x1]) -> X_next[14x1], u[3x1]
+ *   step_actc(X[14x1], ref[9x3], d[3x3], p[16x1], p_hat[16x1], gains[23x1], h[1x1], u_limit[1x1]) -> X_next[14x1], u[3x1]
  *       one RK4 step of the continuous-mode adaptive closed loop
- *   block_actc(X[14x1], ref[9x20], ref_end[9x1], d[3x20], d_end[3x1], p[16x1], p_hat[16x1], gains[22x1], h[1x1], u_limit[1x1]) -> X_next[14x1], u[3x1]
+ *   block_actc(X[14x1], ref[9x20], ref_end[9x1], d[3x20], d_end[3x1], p[16x1], p_hat[16x1], gains[23x1], h[1x1], u_limit[1x1]) -> X_next[14x1], u[3x1]
  *       10 chained step_actc: state after, torque at the start
  *
  * Work sizes, as NAME_work returns them: the lengths of the arrays arg
@@ -159,7 +159,7 @@
  *   block_pd: 18, 4, 0, 548
  *   control_actc: 4, 2, 0, 0
  *   step_actc: 8, 2, 0, 0
- *   block_actc: 18, 4, 0, 699
+ *   block_actc: 18, 4, 0, 701
  */
 /*
  * Derivative code, found by casadi.external by name: adj1_NAME (one adjoint direction:
@@ -983,7 +983,7 @@ int block_actc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define block_actc_SZ_ARG 18
 #define block_actc_SZ_RES 4
 #define block_actc_SZ_IW 0
-#define block_actc_SZ_W 699
+#define block_actc_SZ_W 701
 int adj1_fk(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int adj1_fk_checkout(void);
 void adj1_fk_release(int mem);

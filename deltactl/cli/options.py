@@ -4,7 +4,7 @@ import argparse
 import dataclasses
 import math
 
-from ..contract import PARAM_NAMES, PLANT_FIELDS
+from ..contract import GAINS, PARAM_NAMES, PLANT_FIELDS
 from ..controllers import DEFAULT_ARCTAN_C
 from ..errors import InvalidInput
 
@@ -17,8 +17,16 @@ GAIN_OPTIONS = {
     "Lambda": (("smc", "nnsmc", "actc"), "Lambda"), "Kpd": (("smc", "nnsmc"), "Kpd"),
     "Ks": (("smc",), "Ks"), "eta": (("nnsmc",), "eta"), "gamma": (("nnsmc",), "gamma"),
     "rbf_width": (("nnsmc",), "rbf_width"), "rbf_centre": (("nnsmc",), "rbf_centre"),
-    "KD": (("actc",), "KD"), "Gamma": (("actc",), "Gamma"),
+    "KD": (("actc",), "KD"), "Gamma": (("actc",), "Gamma"), "adapt_limit": (("actc",), "adapt_limit"),
 }
+GAIN_HELP = {"adapt_limit": "actc: commanded torque (N m) above which the estimates hold (anti-windup); "
+                           "default the model's torque limit, inf: never"}
+
+
+def _gain_shape(owners, field):
+    """How many values a gain takes, for --help: one, or one per joint, or one per parameter."""
+    n = dict(GAINS[owners[0]])[field]
+    return "one value" if n == 1 else "one value or a,b,c" if n == 3 else f"one value or {n}, comma-separated"
 
 
 #: Sensing options of simulate/compare and the field of :class:`deltactl.sensing.Sensing` they set.
@@ -124,9 +132,9 @@ def add_run_options(p):
       help=f"change one of the robot's parameters ({', '.join(ROBOT_PARAM_NAMES)}; SI units); repeatable. "
            "The controllers' model is this robot x --mismatch")
     a("--trajectory", metavar="CSV", help="platform path t,x,y,z at a fixed rate (default: the paper's circle)")
-    for name, (owners, _) in GAIN_OPTIONS.items():
+    for name, (owners, field) in GAIN_OPTIONS.items():
         a(f"--{name.replace('_', '-')}", dest=name, type=gain, metavar="G",
-          help=f"gain of {'/'.join(owners)} (one value or a,b,c)")
+          help=GAIN_HELP.get(name, f"gain of {'/'.join(owners)} ({_gain_shape(owners, field)})"))
     a("--force", action="store_true", help="replace results already in --out (only files deltactl wrote)")
     a("--report", action="store_true", help="also write --out/report.html (one self-contained page, with the "
       "animation)")

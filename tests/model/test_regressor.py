@@ -110,6 +110,29 @@ def test_adaptive_law_lyapunov_derivative(params, reachable, measured):
     assert np.all(T[:, 1] <= 0) and np.all(T[:, 0] <= 1e-9 * T[:, 2])
 
 
+def test_adaptation_holds_while_a_commanded_torque_exceeds_adapt_limit(robot, reachable):
+    """Anti-windup: dpi_hat = 0 once any |u_i| > adapt_limit; below it the law is untouched."""
+    from deltactl.controllers import ACTC
+
+    model = robot.params.scaled(1.3)
+    rng = np.random.default_rng(11)
+    th = reachable(robot, rng, 20)
+    law = robot.library["control_actc"]
+    for k in range(len(th)):
+        X = np.concatenate([th[k], rng.normal(0, 1.5, 3), regressor_values(model)])
+        ref = np.concatenate([th[k] + rng.normal(0, 0.02, 3), rng.normal(0, 1, 3), rng.normal(0, 3, 3)])
+        free = [np.asarray(o).ravel() for o in law(X, ref, model.as_vector(), ACTC().gains_for(model))]
+        peak = np.max(np.abs(free[0]))
+        assert np.count_nonzero(free[1]) >= 5  # (an estimate at its bound pi_min may be held already)
+        for limit, dpi in ((1.001 * peak, free[1]), (0.999 * peak, 0 * free[1])):
+            u, got = (np.asarray(o).ravel() for o in law(X, ref, model.as_vector(),
+                                                           ACTC(adapt_limit=limit).gains_for(model)))
+            np.testing.assert_array_equal(u, free[0])
+            np.testing.assert_array_equal(got, dpi)
+    limited = dataclasses.replace(model, torque_limit=40.0)
+    assert ACTC().gain_blocks(limited)["adapt_limit"] == 40.0 and ACTC().gain_blocks(model)["adapt_limit"] == np.inf
+
+
 def test_adaptive_controller_beats_the_mismatched_ctc_and_learns(robot):
     a = simulate("actc", robot=robot)
     c = simulate("ctc", robot=robot)

@@ -91,6 +91,14 @@ def test_nnsmc_options_reach_the_run(here, capsys):
     assert o["gains"]["form"] == "textbook" and o["mode"] == "sampled" and o["control_rate"] == 500.0
 
 
+def test_adapt_limit_reaches_the_run(here, capsys):
+    cli(["simulate", "--controller", "actc", "--duration", "0.05", "--adapt-limit", "inf", "--out", "r"], capsys, 0)
+    assert metrics(here / "r")["options"]["gains"]["adapt_limit"] == float("inf")
+    cli(["simulate", "--controller", "actc", "--duration", "0.05", "--robot-param", "torque_limit=5",
+         "--adapt-limit", "3.5", "--out", "s"], capsys, 0)
+    assert metrics(here / "s")["options"]["gains"]["adapt_limit"] == 3.5
+
+
 def test_trajectory_csv_matches_metrics(here, capsys):
     cli(["simulate", "--controller", "smc", "--duration", "0.2", "--out", "r"], capsys, 0)
     data = np.loadtxt(here / "r" / "trajectory.csv", delimiter=",", skiprows=1)
@@ -117,6 +125,9 @@ BAD_CLI = {
     "unknown controller": (["simulate", "--controller", "pid"], ["invalid choice"]),
     "negative gain": (["simulate", "--controller", "ctc", "--Kp", "-5"], ["Kp", "positive"]),
     "gain of another controller": (["simulate", "--controller", "smc", "--Kp", "5"], ["--Kp", "ctc"]),
+    "zero adapt limit": (["simulate", "--controller", "actc", "--adapt-limit", "0"], ["adapt_limit", "positive"]),
+    "per-joint adapt limit": (["simulate", "--controller", "actc", "--adapt-limit", "1,2,3"],
+                              ["adapt_limit", "a number"]),
     "two-valued gain": (["simulate", "--controller", "ctc", "--Kd", "1,2"], ["three"]),
     "zero step": (["simulate", "--controller", "ctc", "--h", "0"], ["h=0"]),
     "negative duration": (["simulate", "--controller", "ctc", "--duration", "-1"], ["duration"]),

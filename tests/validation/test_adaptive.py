@@ -62,3 +62,24 @@ def test_tuned_adaptive_controller_beats_ctc_before_and_after_the_payload():
     for c, d in zip(ctc, actc):
         assert d.metrics["rms_joint_error_rad"] < c.metrics["rms_joint_error_rad"] / 10
         assert d.metrics["max_abs_torque_Nm"] < 1.5 * c.metrics["max_abs_torque_Nm"]
+
+
+def test_estimates_do_not_wind_up_while_the_drive_saturates():
+    """The paper's circle with a 4 N m limit (the task needs 4.9 N m): saturated 55-70 % of the time.
+    Adapting through saturation drives the estimates to 3-12x their start; holding them while a
+    commanded torque exceeds the limit (the default adapt_limit) lets them move only towards the
+    robot (start: the model, 1.3x the robot's masses and inertias)."""
+    import math
+
+    from deltactl.contract import regressor_values
+
+    p = dataclasses.replace(Params.paper(), torque_limit=4.0)
+    pi0, truth = regressor_values(p.scaled(1.3))[:5], regressor_values(p)[:5]
+    final = {}
+    for name, ctrl in (("wound", ACTC(adapt_limit=math.inf)), ("held", ACTC())):
+        r = run_plan(Plan(Delta(p), duration=2.0), ctrl, p.scaled(1.3))
+        assert r.complete and r.metrics["saturated_fraction"] > 0.5
+        final[name] = r.final_state[6:11] / pi0
+    assert final["wound"].max() > 10  # measured 12.1 (m2)
+    assert np.all(final["held"] > 0.45) and np.all(final["held"] < 1.0)  # measured 0.50-0.96; the robot is 0.77
+    assert abs(np.median(final["held"]) - truth[0] / pi0[0]) < 0.15
