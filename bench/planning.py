@@ -14,11 +14,16 @@
    peak platform error over the cycle, the platform's distance from the place point when the plan
    arrives there, the largest torque the controller asked for and the fraction of samples at which
    it exceeded the limit.
+3. Adaptive CTC on the same runs without its anti-windup (``adapt_limit = inf``, the plain
+   Slotine-Li law) beside the default (estimates held while a commanded torque exceeds the limit):
+   error, commanded torque and the rod-pair mass estimate m2 at the end of the cycle.
 
 The tables replace the blocks between ``<!-- BEGIN planning:NAME -->`` and ``<!-- END planning:NAME -->``
 in docs/planning.md (``--print`` only prints them).
 """
 
+import dataclasses
+import math
 import re
 import sys
 import tempfile
@@ -29,6 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from deltactl import Delta  # noqa: E402
+from deltactl.contract import REGRESSOR_NAMES, regressor_values, state_slices  # noqa: E402
 from deltactl.controllers import make_controller  # noqa: E402
 from deltactl.fileio import atomic_write  # noqa: E402
 from deltactl.plan import Plan  # noqa: E402
@@ -36,7 +42,6 @@ from deltactl.planning import make_task, plan_cycle  # noqa: E402
 from deltactl.planning.output import write_plan_files  # noqa: E402
 from deltactl.plotting import label  # noqa: E402
 from deltactl.presets import preset  # noqa: E402
-from deltactl.sensing import Sensing  # noqa: E402
 from deltactl.simulation import run_plan  # noqa: E402
 from deltactl.trajectory import CsvTrajectory  # noqa: E402
 
@@ -99,20 +104,21 @@ def _table(head, rows, right=()):
 
 
 def real_sensing(params):
-    """The industrial preset's sensing on either robot: a 20-bit encoder on the motor, one count of
-    noise, the 200 Hz velocity filter and one control period of delay."""
-    count = 2 * np.pi / (2 ** 20 * params.gear_ratio)
-    return Sensing(encoder_counts=2 ** 20, noise=count, velocity_cutoff=200.0, delay=1, seed=0)
+    """The industrial preset's sensing on either robot (a 20-bit encoder on the motor, the 200 Hz
+    velocity filter, one control period of delay), with one count of noise at this robot's gear ratio."""
+    sensing = preset("industrial").sensing
+    return dataclasses.replace(sensing, noise=2 * np.pi / (sensing.encoder_counts * params.gear_ratio))
 
 
-def track(plan, csv, controller, mode, sensed=False):
-    """One closed loop along the plan's trajectory.csv; the result and the platform's miss at the place point."""
+def track(plan, csv, controller, mode, sensed=False, **gains):
+    """One closed loop along the plan's trajectory.csv, ``gains`` over the preset's; the result and the
+    platform's miss at the place point."""
     pre = preset(plan.task.robot)
     params = plan.task.params
     robot = Delta(params)
     sim = Plan(robot, duration=round(plan.cycle_time_s, 3), trajectory=CsvTrajectory(csv), h=1e-4, mode=mode,
                control_rate=1000.0)
-    ctrl = make_controller(controller, pre.gains.get(controller, {}))
+    ctrl = make_controller(controller, {**pre.gains.get(controller, {}), **gains})
     res = run_plan(sim, ctrl, pre.model_params(params, 1.3), disturbance=pre.disturbance_scale,
                    sensing=real_sensing(params) if sensed else None)
     k = int(round(plan.cycle.starts[1] * 1000))
@@ -120,8 +126,9 @@ def track(plan, csv, controller, mode, sensed=False):
 
 
 def tracking_rows(plans):
-    """Each controller on the 1 kg cycles (optimal and the better baseline), continuous and sampled."""
-    rows = []
+    """Each controller on the 1 kg cycles (optimal and the better baseline), continuous and sampled; and
+    the adaptive CTC's runs again without anti-windup (the two tables)."""
+    rows, windup = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for robot in ROBOTS:
             got = plans[robot, TRACKING_PAYLOAD]
@@ -138,9 +145,25 @@ def tracking_rows(plans):
                                      f"{1e3 * miss:.3g}", f"{m['max_abs_commanded_torque_Nm']:.4g}",
                                      f"{m['saturated_fraction']:.2f}", "yes" if res.complete else "no"])
                         print(" | ".join(rows[-1]), flush=True)
+                        if c == "actc":
+                            plain, _ = track(got[method], folder / "trajectory.csv", c, mode, sensed,
+                                             adapt_limit=math.inf)
+                            windup.append([*rows[-1][:2], name, *_windup_cells(res, plain, got[method].task.params)])
     head = ["robot", "cycle", "controller", "mode", "rms platform error (mm)", "peak (mm)", "miss at place (mm)",
             "max commanded torque (N m)", "saturated fraction", "complete"]
-    return _table(head, rows, right=range(4, 9))
+    windup_head = ["robot", "cycle", "mode", "rms platform error (mm): held / plain",
+                   "max commanded torque (N m): held / plain", "m2 estimate at the end (kg): held / plain (robot)"]
+    return _table(head, rows, right=range(4, 9)), _table(windup_head, windup, right=range(3, 6))
+
+
+def _windup_cells(held, plain, params):
+    """Error, commanded torque and the final m2 estimate of adaptive CTC with and without anti-windup."""
+    i = REGRESSOR_NAMES.index("m2")
+    at = state_slices("actc")["pi_hat"].start + i
+    a, b = held.metrics, plain.metrics
+    return [f"{1e3 * a['rms_platform_error_m']:.3g} / {1e3 * b['rms_platform_error_m']:.3g}",
+            f"{a['max_abs_commanded_torque_Nm']:.4g} / {b['max_abs_commanded_torque_Nm']:.4g}",
+            f"{held.final_state[at]:.3g} / {plain.final_state[at]:.3g} ({regressor_values(params)[i]:.3g})"]
 
 
 def write_blocks(text, blocks):
@@ -156,7 +179,9 @@ def write_blocks(text, blocks):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     cycles, plans = cycle_rows()
-    blocks = {"cycle-times": cycles, "speed-limit": speed_limit_rows(plans), "tracking": tracking_rows(plans)}
+    tracking, windup = tracking_rows(plans)
+    blocks = {"cycle-times": cycles, "speed-limit": speed_limit_rows(plans), "tracking": tracking,
+              "anti-windup": windup}
     if "--print" in argv:
         print("\n\n".join(blocks.values()))
         return 0

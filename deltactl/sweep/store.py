@@ -54,9 +54,9 @@ def check_folder(out):
     out = Path(out)
     if not out.is_dir():
         return
-    foreign = [e for e in foreign_entries(out, LAYOUT) if not (_PARTIAL.fullmatch(e.name) and e.is_file())]
     if (out / "plan.json").is_file():
         raise InvalidInput(f"{out} holds the results of `deltactl plan`, not a sweep; choose another --out")
+    foreign = [e for e in foreign_entries(out, LAYOUT) if not (_PARTIAL.fullmatch(e.name) and e.is_file())]
     for entry in foreign:
         if entry.name in RUN_FILES or (entry.is_dir() and (entry / "metrics.json").exists()):
             raise InvalidInput(f"{out} holds {entry.name}, results of `deltactl simulate` or `compare`, "

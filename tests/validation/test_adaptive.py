@@ -71,15 +71,16 @@ def test_estimates_do_not_wind_up_while_the_drive_saturates():
     robot (start: the model, 1.3x the robot's masses and inertias)."""
     import math
 
-    from deltactl.contract import regressor_values
+    from deltactl.contract import regressor_values, state_slices
 
     p = dataclasses.replace(Params.paper(), torque_limit=4.0)
     pi0, truth = regressor_values(p.scaled(1.3))[:5], regressor_values(p)[:5]
+    masses_and_inertias = slice(state_slices("actc")["pi_hat"].start, state_slices("actc")["pi_hat"].start + 5)
     final = {}
     for name, ctrl in (("wound", ACTC(adapt_limit=math.inf)), ("held", ACTC())):
         r = run_plan(Plan(Delta(p), duration=2.0), ctrl, p.scaled(1.3))
         assert r.complete and r.metrics["saturated_fraction"] > 0.5
-        final[name] = r.final_state[6:11] / pi0
+        final[name] = r.final_state[masses_and_inertias] / pi0
     assert final["wound"].max() > 10  # measured 12.1 (m2)
     assert np.all(final["held"] > 0.45) and np.all(final["held"] < 1.0)  # measured 0.50-0.96; the robot is 0.77
     assert abs(np.median(final["held"]) - truth[0] / pi0[0]) < 0.15
