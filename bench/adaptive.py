@@ -5,7 +5,7 @@ joint disturbance, the law inside the ODE (the paper's conditions):
 
 1. the paper's 2 s study;
 2. an unknown 0.5 kg payload appearing at t = 1 s: two chained runs, the second starting from
-   the first's final state (``run_plan(..., initial=first.final_state)``, ``Plan(t0=1.0)``), for
+   the first's final state (``run_horizon(..., initial=first.final_state)``, ``Horizon(t0=1.0)``), for
    every controller.  The adaptive controller's estimates are followed over time by chaining
    20 ms runs (the same loop: its final state equals the two-run result to 1e-12).
 
@@ -26,10 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from deltactl import Delta, Params  # noqa: E402
 from deltactl.contract import BASE_NAMES, base_matrix, regressor_values  # noqa: E402
-from deltactl.controllers import ACTC  # noqa: E402
-from deltactl.plan import Plan  # noqa: E402
-from deltactl.plotting import label  # noqa: E402
-from deltactl.simulation import run_plan  # noqa: E402
+from deltactl.control.controllers import ACTC  # noqa: E402
+from deltactl.simulation.horizon import Horizon  # noqa: E402
+from deltactl.simulation.runner import run_horizon  # noqa: E402
+from deltactl.visual.figures import label  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PAYLOAD, STEP = 0.5, 1.0  #: kg, s
@@ -48,13 +48,13 @@ def _rms(e):
 
 def paper_table():
     p = Params.paper()
-    plan = Plan(Delta(p), duration=2.0)
+    plan = Horizon(Delta(p), duration=2.0)
     print("## The paper's study (2 s, model x 1.3, disturbance [sin 20t, cos 20t, sin 20t] N m)\n")
     print("| controller | rms_joint_error_rad | max_joint_error_rad | rms_platform_error_m | max_abs_torque_Nm | "
           "torque_total_variation_Nm |")
     print("|---|---:|---:|---:|---:|---:|")
     for name, ctrl in CONTROLLERS + (("actc, default gains", "actc"),):
-        m = run_plan(plan, ctrl, p.scaled(1.3)).metrics
+        m = run_horizon(plan, ctrl, p.scaled(1.3)).metrics
         print(f"| {label(name) if name in dict(CONTROLLERS) else name} | {m['rms_joint_error_rad']:.3g} | "
               f"{m['max_joint_error_rad']:.3g} | {m['rms_platform_error_m']:.3g} | {m['max_abs_torque_Nm']:.3g} | "
               f"{m['torque_total_variation_Nm']:.4g} |")
@@ -64,11 +64,11 @@ def paper_table():
 def chained(ctrl, mode="continuous"):
     """The payload step: two runs, the second from the first's final state; ``(first, second)``."""
     p = Params.paper()
-    a = run_plan(Plan(Delta(p), duration=STEP, mode=mode), ctrl, p.scaled(1.3))
+    a = run_horizon(Horizon(Delta(p), duration=STEP, mode=mode), ctrl, p.scaled(1.3))
     if not a.complete:
         return a, None
     robot_b = Delta(dataclasses.replace(p, payload=PAYLOAD))
-    return a, run_plan(Plan(robot_b, duration=2.0 - STEP, t0=STEP, mode=mode), ctrl, p.scaled(1.3),
+    return a, run_horizon(Horizon(robot_b, duration=2.0 - STEP, t0=STEP, mode=mode), ctrl, p.scaled(1.3),
                        initial=a.final_state)
 
 
@@ -98,8 +98,8 @@ def estimates(duration=2.0, step=STEP, disturbance=True):
     t, out = [0.0], [regressor_values(p.scaled(1.3))]
     for k in range(round(duration / SEGMENT)):
         t0 = k * SEGMENT
-        plan = Plan(robots[t0 >= step - 1e-12], duration=SEGMENT, t0=t0)
-        X = run_plan(plan, TUNED, p.scaled(1.3), disturbance=disturbance, initial=X).final_state
+        plan = Horizon(robots[t0 >= step - 1e-12], duration=SEGMENT, t0=t0)
+        X = run_horizon(plan, TUNED, p.scaled(1.3), disturbance=disturbance, initial=X).final_state
         t.append(t0 + SEGMENT)
         out.append(X[6:].copy())
     return np.array(t), np.array(out), X

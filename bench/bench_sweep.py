@@ -31,7 +31,7 @@ from deltactl import sweep  # noqa: E402
 def _cluster_throughput(n_workers, samples, controller, batch_size):
     """Runs per second on a warmed-up LocalCluster of ``n_workers`` single-threaded processes."""
     with sweep.local_client(n_workers) as client, tempfile.TemporaryDirectory() as tmp:
-        client.run(sweep._warm, 2.0, 1e-4)  # every worker loads the model and builds its Plan
+        client.run(sweep._warm, 2.0, 1e-4)  # every worker loads the model and builds its Horizon
         s = sweep.run_sweep(Path(tmp) / "sweep", samples=samples, controllers=[controller],
                             scheduler=client, batch_size=batch_size, progress=False)
     return samples / s["run_s"], s

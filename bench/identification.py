@@ -27,13 +27,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from deltactl import Delta, Params, simulate  # noqa: E402
 from deltactl.contract import BASE_NAMES, base_matrix, regressor_values  # noqa: E402
+from deltactl.control.sensing import Sensing  # noqa: E402
 from deltactl.identification import base_analysis, design_excitation, identify  # noqa: E402
 from deltactl.identification.estimate import weighted_least_squares  # noqa: E402
 from deltactl.identification.logs import Log  # noqa: E402
-from deltactl.plan import Plan  # noqa: E402
-from deltactl.presets import preset  # noqa: E402
-from deltactl.sensing import Sensing  # noqa: E402
-from deltactl.simulation import run_plan  # noqa: E402
+from deltactl.simulation.horizon import Horizon  # noqa: E402
+from deltactl.simulation.presets import preset  # noqa: E402
+from deltactl.simulation.runner import run_horizon  # noqa: E402
 
 #: The identification experiments: torque noise (N m, white at the log's rate), encoder counts per motor
 #: revolution, PD gains, and the log's rate (Hz; the control rate, so each torque is held one sample).
@@ -176,9 +176,9 @@ def _ctc(robot_params, model, kind):
     """The paper's CTC (or the industrial preset's run conditions) with ``model``: its metrics."""
     pre = preset(kind)
     robot = Delta(robot_params)
-    plan = Plan(robot, duration=2.0, trajectory=pre.trajectory, mode=pre.mode, control_rate=pre.control_rate)
+    plan = Horizon(robot, duration=2.0, trajectory=pre.trajectory, mode=pre.mode, control_rate=pre.control_rate)
     sensing = pre.sensing if pre.mode == "sampled" else None
-    return run_plan(plan, "ctc", model, disturbance=pre.disturbance_scale, sensing=sensing).metrics
+    return run_horizon(plan, "ctc", model, disturbance=pre.disturbance_scale, sensing=sensing).metrics
 
 
 def closed_loop_table(designs):

@@ -101,9 +101,9 @@ def lambdify_ctc_loop(robot, duration, h=1e-4):
     import time
 
     from deltactl import simulate
-    from deltactl.reference import joint_reference
-    from deltactl.simulation import disturbance_torque
-    from deltactl.trajectory import PaperCircle
+    from deltactl.simulation.joint_reference import joint_reference
+    from deltactl.simulation.runner import disturbance_torque
+    from deltactl.simulation.trajectories import PaperCircle
 
     p, ph = robot.params, robot.params.scaled(1.3)
     plant, model = LambdifyModel(p.as_vector()), LambdifyModel(ph.as_vector())

@@ -35,15 +35,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from deltactl import Delta  # noqa: E402
 from deltactl.contract import REGRESSOR_NAMES, regressor_values, state_slices  # noqa: E402
-from deltactl.controllers import make_controller  # noqa: E402
+from deltactl.control.controllers import make_controller  # noqa: E402
 from deltactl.fileio import atomic_write  # noqa: E402
-from deltactl.plan import Plan  # noqa: E402
 from deltactl.planning import make_task, plan_cycle  # noqa: E402
 from deltactl.planning.output import write_plan_files  # noqa: E402
-from deltactl.plotting import label  # noqa: E402
-from deltactl.presets import preset  # noqa: E402
-from deltactl.simulation import run_plan  # noqa: E402
-from deltactl.trajectory import CsvTrajectory  # noqa: E402
+from deltactl.simulation.horizon import Horizon  # noqa: E402
+from deltactl.simulation.presets import preset  # noqa: E402
+from deltactl.simulation.runner import run_horizon  # noqa: E402
+from deltactl.simulation.trajectory_csv import CsvTrajectory  # noqa: E402
+from deltactl.visual.figures import label  # noqa: E402
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "planning.md"
 ROBOTS = ("paper", "industrial")
@@ -116,10 +116,10 @@ def track(plan, csv, controller, mode, sensed=False, **gains):
     pre = preset(plan.task.robot)
     params = plan.task.params
     robot = Delta(params)
-    sim = Plan(robot, duration=round(plan.cycle_time_s, 3), trajectory=CsvTrajectory(csv), h=1e-4, mode=mode,
+    sim = Horizon(robot, duration=round(plan.cycle_time_s, 3), trajectory=CsvTrajectory(csv), h=1e-4, mode=mode,
                control_rate=1000.0)
     ctrl = make_controller(controller, {**pre.gains.get(controller, {}), **gains})
-    res = run_plan(sim, ctrl, pre.model_params(params, 1.3), disturbance=pre.disturbance_scale,
+    res = run_horizon(sim, ctrl, pre.model_params(params, 1.3), disturbance=pre.disturbance_scale,
                    sensing=real_sensing(params) if sensed else None)
     k = int(round(plan.cycle.starts[1] * 1000))
     return res, float(np.linalg.norm(res.x[k] - plan.task.place))

@@ -1,7 +1,7 @@
 """``make real-robot``: the controllers on the industrial Delta, condition by condition (docs/real-robot.md).
 
-The robot is ``--robot industrial`` (:mod:`deltactl.presets`): its task (a 0.2 m circle
-at 1 rev/s), gains (the paper's, torque gains x 50: ``deltactl.presets.INDUSTRIAL_GAIN_SCALE``)
+The robot is ``--robot industrial`` (:mod:`deltactl.simulation.presets`): its task (a 0.2 m circle
+at 1 rev/s), gains (the paper's, torque gains x 50: ``deltactl.simulation.presets.INDUSTRIAL_GAIN_SCALE``)
 and disturbance (x 10).  The conditions add, one at a time, what a real robot has and the paper's does not:
 
 1. ideal: the industrial geometry and inertia; no drivetrain, no friction, unlimited
@@ -22,11 +22,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from deltactl import Delta  # noqa: E402
-from deltactl.controllers import make_controller  # noqa: E402
-from deltactl.plan import Plan  # noqa: E402
-from deltactl.plotting import label  # noqa: E402
-from deltactl.presets import preset  # noqa: E402
-from deltactl.simulation import run_plan  # noqa: E402
+from deltactl.control.controllers import make_controller  # noqa: E402
+from deltactl.simulation.horizon import Horizon  # noqa: E402
+from deltactl.simulation.presets import preset  # noqa: E402
+from deltactl.simulation.runner import run_horizon  # noqa: E402
+from deltactl.visual.figures import label  # noqa: E402
 
 PRE = preset("industrial")
 
@@ -60,9 +60,9 @@ def conditions():
 
 def run(params, mode, sensing, controller, gains):
     """One 2 s run of the preset's task; the result."""
-    plan = Plan(Delta(params), duration=2.0, trajectory=PRE.trajectory, mode=mode, control_rate=PRE.control_rate)
+    plan = Horizon(Delta(params), duration=2.0, trajectory=PRE.trajectory, mode=mode, control_rate=PRE.control_rate)
     ctrl = make_controller(controller, {**PRE.gains.get(controller, {}), **gains})
-    return run_plan(plan, ctrl, PRE.model_params(params, 1.3), disturbance=PRE.disturbance_scale, sensing=sensing)
+    return run_horizon(plan, ctrl, PRE.model_params(params, 1.3), disturbance=PRE.disturbance_scale, sensing=sensing)
 
 
 def main():

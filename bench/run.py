@@ -3,7 +3,7 @@
 Prints, for each controller and mode of the paper's study (2 s, h = 0.1 ms, 20,000 RK4
 steps): ``simulate()`` end to end (from the call to the returned result, the reference
 included), the compiled loop's own time, their ratio and microseconds per step; beside
-them MuJoCo's RK4 stepping of the same robot (``deltactl.mjcf``) for 20,000 steps, the
+them MuJoCo's RK4 stepping of the same robot (``deltactl.model.mjcf``) for 20,000 steps, the
 Python loop over the same compiled steps, a Python RK4 loop over sympy ``lambdify``
 functions of the same model, and ``deltactl compare`` end to end with its figures.
 Measurements are interleaved (A B A B ...) and the best of ``--repeat`` is quoted.
@@ -30,7 +30,7 @@ def mujoco_stepper():
     """A callable running 20,000 MuJoCo RK4 steps of the robot from the paper's start, constant torque."""
     import mujoco
 
-    from deltactl.mjcf import mjcf_xml, qpos_from_coordinates
+    from deltactl.model.mjcf import mjcf_xml, qpos_from_coordinates
 
     robot = Delta(Params.paper())
     model = mujoco.MjModel.from_xml_string(mjcf_xml())

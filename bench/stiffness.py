@@ -17,7 +17,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from deltactl import Delta, Params, simulate  # noqa: E402
-from deltactl.controllers import MAX_H_LAMBDA, SMC  # noqa: E402
+from deltactl.control.controllers import MAX_H_LAMBDA, SMC  # noqa: E402
 from tests.reference.derive_ode import cvodes_run  # noqa: E402
 
 

@@ -15,8 +15,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from deltactl import Delta, simulate  # noqa: E402
-from deltactl.controllers import LABELS  # noqa: E402
-from deltactl.metrics import METRIC_KEYS  # noqa: E402
+from deltactl.control.controllers import LABELS  # noqa: E402
+from deltactl.simulation.metrics import METRIC_KEYS  # noqa: E402
 
 
 def main():

@@ -4,16 +4,32 @@
 >>> robot = Delta(Params.paper())
 >>> robot.ik([0.0, 0.0, 0.7])  # doctest: +SKIP
 array([0.29207..., 0.29207..., 0.29207...])
+
+The package is layered (docs/architecture.md): :mod:`deltactl.model` (parameters, the compiled
+library, :class:`Delta`), :mod:`deltactl.control` (the laws' gains, sensing),
+:mod:`deltactl.simulation` (closed-loop runs), :mod:`deltactl.visual` (results folders, figures,
+report), the studies (:mod:`deltactl.identification`, :mod:`deltactl.planning`,
+:mod:`deltactl.sweep`) and :mod:`deltactl.cli`; this module gathers the public API.
 """
 
-__version__ = "0.1.0"
+import warnings
 
-from .errors import DeltactlError, GeneratedCodeError, InvalidInput, InvalidType, SimulationDiverged  # noqa: E402
-from .library import model_function  # noqa: E402
-from .params import Params  # noqa: E402
-from .plan import Plan  # noqa: E402
-from .robot import Delta  # noqa: E402
-from .simulation import SimulationResult, simulate  # noqa: E402
+from deltactl._version import __version__
+from deltactl.errors import DeltactlError, GeneratedCodeError, InvalidInput, InvalidType, SimulationDiverged
+from deltactl.model.delta import Delta
+from deltactl.model.library import model_function
+from deltactl.model.params import Params
+from deltactl.simulation.horizon import Horizon
+from deltactl.simulation.runner import SimulationResult, simulate
 
-__all__ = ["Delta", "Params", "Plan", "simulate", "model_function", "SimulationResult", "DeltactlError", "InvalidInput",
-           "InvalidType", "GeneratedCodeError", "SimulationDiverged", "__version__"]
+__all__ = ["Delta", "Params", "Horizon", "simulate", "model_function", "SimulationResult", "DeltactlError",
+           "InvalidInput", "InvalidType", "GeneratedCodeError", "SimulationDiverged", "__version__"]
+
+
+def __getattr__(name):
+    """``deltactl.Plan``, the horizon's former name, still resolves (with a DeprecationWarning)."""
+    if name == "Plan":
+        warnings.warn("deltactl.Plan is now deltactl.Horizon (plan means a pick-and-place plan)",
+                      DeprecationWarning, stacklevel=2)
+        return Horizon
+    raise AttributeError(f"module 'deltactl' has no attribute {name!r}")

@@ -1,5 +1,5 @@
 """``python -m deltactl``: the command line."""
 
-from .cli import console_main
+from deltactl.cli import console_main
 
 console_main()

@@ -16,7 +16,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from .errors import InvalidInput
+from deltactl.errors import InvalidInput
 
 __all__ = ["atomic_write", "append_lines", "check_writable", "Layout", "foreign_entries", "StagedFolder",
            "file_mode", "dir_mode"]
@@ -178,7 +178,7 @@ class StagedFolder:
         check_writable(self.dest)
         if self.layout.holds_results(self.dest):
             if not force:
-                from .errors import ResultsExist
+                from deltactl.errors import ResultsExist
 
                 raise ResultsExist(f"{self.dest} already holds results; choose another --out or pass --force")
             self._refuse_foreign()

@@ -10,7 +10,7 @@ import numbers
 
 import numpy as np
 
-from .errors import InvalidInput, InvalidType
+from deltactl.errors import InvalidInput, InvalidType
 
 __all__ = ["real", "positive", "nonnegative", "integer", "finite_vector3", "choice"]
 

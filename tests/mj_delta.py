@@ -9,7 +9,7 @@ gravity, to compare with the compiled model's.
 import mujoco
 import numpy as np
 
-from deltactl.mjcf import mjcf_xml, qpos_from_coordinates
+from deltactl.model.mjcf import mjcf_xml, qpos_from_coordinates
 
 
 class MjDelta:

@@ -58,7 +58,7 @@ MUTATIONS = (
               "tests/validation/test_energy.py", "tests/validation/test_multiplier_form.py")),
     Mutation("b", "NN-SMC learning rule sign flipped (dW = +eta s sigma^T)", "derive/closed_loop.py",
              'dW = -G["eta"] * ca.mtimes(s, sigma.T)', 'dW = G["eta"] * ca.mtimes(s, sigma.T)', (LAWS,)),
-    Mutation("c", "SMC's Lambda and Kpd swapped in the runtime's gain vector", "deltactl/controllers.py",
+    Mutation("c", "SMC's Lambda and Kpd swapped in the runtime's gain vector", "deltactl/control/controllers.py",
              'return {"Lambda": self.Lambda, "Kpd": self.Kpd, "Ks": self.Ks, "arctan_c": c}',
              'return {"Lambda": self.Kpd, "Kpd": self.Lambda, "Ks": self.Ks, "arctan_c": c}', (LAWS,)),
     Mutation("d", "SMC switching term's sign flipped (u_eq + Ks sw(s))", "derive/closed_loop.py",
@@ -115,7 +115,7 @@ def environment(copy, cache):
 
 def seed_cache(cache):
     """Put the real tree's verified build in ``cache`` (a mutation outside derive/ needs no compile)."""
-    code = "from deltactl.library import load_library; print(load_library().path)"
+    code = "from deltactl.model.library import load_library; print(load_library().path)"
     proc = subprocess.run([str(PYTHON), "-c", code], cwd=ROOT, capture_output=True, text=True,
                           env={k: v for k, v in os.environ.items() if k != "DELTACTL_GENERATED_DIR"})
     if proc.returncode != 0:

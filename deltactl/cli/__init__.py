@@ -10,20 +10,20 @@ import os
 import sys
 from pathlib import Path
 
-from .. import __version__
-from ..errors import DeltactlError
-from .options import Parser, UsageError
+from deltactl._version import __version__
+from deltactl.cli.options import Parser, UsageError
+from deltactl.errors import DeltactlError
 
 __all__ = ["main"]
 
 
 def _parser():
-    from . import identify as identify_commands
-    from . import mjcf as mjcf_command
-    from . import plan as plan_command
-    from . import run as run_commands
-    from . import sweep as sweep_command
-    from . import visual
+    from deltactl.cli import identify as identify_commands
+    from deltactl.cli import mjcf as mjcf_command
+    from deltactl.cli import plan as plan_command
+    from deltactl.cli import run as run_commands
+    from deltactl.cli import sweep as sweep_command
+    from deltactl.cli import visual
 
     ap = Parser(prog="deltactl", description="Delta robot controllers: the paper's study and beyond.")
     ap.add_argument("--version", action="version", version=f"deltactl {__version__}")
@@ -39,27 +39,27 @@ def _parser():
 
 def _dispatch(args, stdout, stderr):
     if args.command in ("simulate", "compare"):
-        from .run import run
+        from deltactl.cli.run import run
 
         return run(args, stdout, stderr)
     if args.command == "sweep":
-        from .sweep import run
+        from deltactl.cli.sweep import run
 
         return run(args, stdout, stderr)
     if args.command in ("animate", "report"):
-        from .visual import run
+        from deltactl.cli.visual import run
 
         return run(args, stdout, stderr)
     if args.command in ("excite", "identify"):
-        from .identify import run
+        from deltactl.cli.identify import run
 
         return run(args, stdout, stderr)
     if args.command == "plan":
-        from .plan import run
+        from deltactl.cli.plan import run
 
         return run(args, stdout, stderr)
     if args.command == "export-mjcf":
-        from .mjcf import run
+        from deltactl.cli.mjcf import run
 
         return run(args, stdout, stderr)
     raise AssertionError(args.command)

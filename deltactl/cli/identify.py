@@ -15,7 +15,7 @@ The work is in :mod:`deltactl.identification`.
 
 from pathlib import Path
 
-from .options import integer, number
+from deltactl.cli.options import integer, number
 
 __all__ = ["COMMANDS", "add_parsers", "run"]
 
@@ -24,7 +24,7 @@ COMMANDS = ("excite", "identify")
 
 
 def _robot_options(p, what):
-    from ..presets import PRESETS
+    from deltactl.simulation.presets import PRESETS
 
     p.add_argument("--robot", choices=tuple(PRESETS), default="paper",
                    help=f"the robot whose {what} (default paper; industrial: the Autonox24 RL5 Delta)")
@@ -67,16 +67,16 @@ def add_parsers(sub):
 
 
 def _robot(args):
-    from ..presets import preset
-    from ..robot import Delta
-    from .options import robot_params
+    from deltactl.cli.options import robot_params
+    from deltactl.model.delta import Delta
+    from deltactl.simulation.presets import preset
 
     return Delta(robot_params(args.robot_param, base=preset(args.robot).params))
 
 
 def _excite(args, stdout):
-    from ..errors import InvalidInput
-    from ..identification.excitation import design_excitation, write_csv
+    from deltactl.errors import InvalidInput
+    from deltactl.identification.excitation import design_excitation, write_csv
 
     out = Path(args.out)
     if out.is_dir():
@@ -97,10 +97,10 @@ def _excite(args, stdout):
 
 
 def _identify(args, stdout):
-    from ..fileio import StagedFolder
-    from ..identification.estimate import identify
-    from ..identification.logs import DEFAULT_CUTOFF, read_log
-    from ..identification.report import IDENTIFY_LAYOUT, write_identification
+    from deltactl.fileio import StagedFolder
+    from deltactl.identification.estimate import identify
+    from deltactl.identification.logs import DEFAULT_CUTOFF, read_log
+    from deltactl.identification.output import IDENTIFY_LAYOUT, write_identification
 
     StagedFolder(Path(args.out), IDENTIFY_LAYOUT).check(args.force)  # before any work
     cutoff = DEFAULT_CUTOFF if args.cutoff is None else args.cutoff

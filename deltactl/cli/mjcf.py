@@ -4,15 +4,15 @@
 
     deltactl export-mjcf --out FILE [--robot-param NAME=VALUE ...] [--home X,Y,Z] [--force]
 
-The model is :func:`deltactl.mjcf.mjcf_xml`'s closed-loop MJCF of the robot, with a
+The model is :func:`deltactl.model.mjcf.mjcf_xml`'s closed-loop MJCF of the robot, with a
 keyframe ``home`` at rest on the loop-closure manifold; the file is written atomically.
 Errors are :class:`~deltactl.errors.InvalidInput` (one line on stderr, exit code 2).
 """
 
 import argparse
 
-from ..contract import PARAM_NAMES
-from .options import robot_params
+from deltactl.cli.options import robot_params
+from deltactl.contract import PARAM_NAMES
 
 __all__ = ["COMMANDS", "add_parser", "run"]
 
@@ -46,7 +46,7 @@ def add_parser(sub):
 
 def run(args, stdout=None, stderr=None):
     """Carry out a parsed ``export-mjcf``; print what was written; return the exit code."""
-    from ..mjcf import export_mjcf
+    from deltactl.model.mjcf import export_mjcf
 
     params = robot_params(args.robot_param)
     path, theta = export_mjcf(args.out, params, home=args.home, force=args.force)

@@ -4,9 +4,9 @@ import argparse
 import dataclasses
 import math
 
-from ..contract import GAINS, PARAM_NAMES, PLANT_FIELDS
-from ..controllers import DEFAULT_ARCTAN_C
-from ..errors import InvalidInput
+from deltactl.contract import GAINS, PARAM_NAMES, PLANT_FIELDS
+from deltactl.control.controllers import DEFAULT_ARCTAN_C
+from deltactl.errors import InvalidInput
 
 __all__ = ["Parser", "UsageError", "number", "integer", "gain", "robot_params", "add_run_options", "SENSING_OPTIONS",
            "GAIN_OPTIONS"]
@@ -29,7 +29,7 @@ def _gain_shape(owners, field):
     return "one value" if n == 1 else "one value or a,b,c" if n == 3 else f"one value or {n}, comma-separated"
 
 
-#: Sensing options of simulate/compare and the field of :class:`deltactl.sensing.Sensing` they set.
+#: Sensing options of simulate/compare and the field of :class:`deltactl.control.sensing.Sensing` they set.
 SENSING_OPTIONS = {"encoder_counts": "encoder_counts", "noise": "noise", "velocity_cutoff": "velocity_cutoff",
                    "delay": "delay", "seed": "seed"}
 
@@ -80,7 +80,7 @@ ROBOT_PARAM_NAMES = PARAM_NAMES + tuple(f.name for f in PLANT_FIELDS)
 
 def robot_params(items, base=None):
     """Params from ``NAME=VALUE`` overrides of ``base`` (default: the paper's robot)."""
-    from ..params import Params
+    from deltactl.model.params import Params
 
     changes = {}
     for item in items:
@@ -98,7 +98,7 @@ def robot_params(items, base=None):
 
 def add_run_options(p):
     """The options of ``simulate`` and ``compare`` (those left unset take the ``--robot`` preset's values)."""
-    from ..presets import PRESETS
+    from deltactl.simulation.presets import PRESETS
 
     a = p.add_argument
     a("--robot", choices=tuple(PRESETS), default="paper",

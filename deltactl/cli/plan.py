@@ -15,8 +15,8 @@ import argparse
 import re
 from pathlib import Path
 
-from ..errors import InvalidInput
-from .options import number
+from deltactl.cli.options import number
+from deltactl.errors import InvalidInput
 
 __all__ = ["COMMANDS", "add_parser", "run"]
 
@@ -39,8 +39,8 @@ def _point(text):
 
 def add_parser(sub):
     """Add ``plan`` to ``sub`` (the result of ``add_subparsers``)."""
-    from ..planning import METHODS
-    from ..presets import PRESETS
+    from deltactl.planning import METHODS
+    from deltactl.simulation.presets import PRESETS
 
     p = sub.add_parser("plan", help="plan a minimum-time pick-and-place cycle under the robot's limits",
                        description="The cycle pick -> place -> pick over the lift height (default the standard "
@@ -79,7 +79,7 @@ def _refuse_other_kind(dest):
 
 def _summary(plan, dest):
     """The lines printed after a plan is written."""
-    from ..presets import preset
+    from deltactl.simulation.presets import preset
 
     rec, task = plan.record(), plan.task
     lines = [f"plan: {plan.method}, {task.robot} robot, {task.payload:g} kg: cycle {plan.cycle_time_s:.3f} s, "
@@ -106,9 +106,9 @@ def _summary(plan, dest):
 
 def run(args, stdout, stderr):
     """Carry out a parsed ``plan``; print what was written; return the exit code."""
-    from ..fileio import StagedFolder
-    from ..planning import make_task, plan_cycle
-    from ..planning.output import PLAN_LAYOUT, write_plan_files
+    from deltactl.fileio import StagedFolder
+    from deltactl.planning import make_task, plan_cycle
+    from deltactl.planning.output import PLAN_LAYOUT, write_plan_files
 
     task = make_task(args.robot, pick=args.pick, place=args.place, lift=args.lift, payload=args.payload,
                      torque_limit=args.torque_limit, speed_limit=args.speed_limit, jerk_limit=args.jerk_limit)
@@ -122,7 +122,7 @@ def run(args, stdout, stderr):
     for line in _summary(plan, staged.dest):
         print(line, file=stdout)
     if args.report:
-        from ..report import write_report
+        from deltactl.visual.report import write_report
 
         print(f"report: {write_report(staged.dest)}", file=stdout)
     return 0

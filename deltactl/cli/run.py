@@ -5,19 +5,26 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..controllers import CONTROLLERS, PAPER_CONTROLLERS, make_controller
-from ..errors import InvalidInput, SimulationDiverged
-from ..fileio import StagedFolder
-from ..results import COMPARE_LAYOUT, RUN_LAYOUT, Figures, RunWriter, write_comparison_files, write_run_files
-from .options import GAIN_OPTIONS, SENSING_OPTIONS, robot_params
+from deltactl._version import __version__
+from deltactl.cli.options import GAIN_OPTIONS, SENSING_OPTIONS, robot_params
+from deltactl.control.controllers import CONTROLLERS, PAPER_CONTROLLERS, make_controller
+from deltactl.errors import InvalidInput, SimulationDiverged
+from deltactl.fileio import StagedFolder
+from deltactl.visual.results import (
+    COMPARE_LAYOUT,
+    RUN_LAYOUT,
+    Figures,
+    RunWriter,
+    write_comparison_files,
+    write_run_files,
+)
 
 __all__ = ["add_commands", "run"]
 
 
 def add_commands(sub):
     """Register ``simulate`` and ``compare`` on the argparse sub-parsers ``sub``."""
-    from .options import add_run_options
+    from deltactl.cli.options import add_run_options
 
     s = sub.add_parser("simulate", help="simulate one controller")
     s.add_argument("--controller", required=True, choices=tuple(CONTROLLERS))
@@ -63,7 +70,7 @@ def _sensing(args, pre, mode):
     """The preset's sensing with the command line's changes; ideal in continuous mode."""
     import dataclasses
 
-    from ..sensing import Sensing
+    from deltactl.control.sensing import Sensing
 
     given = {field: getattr(args, opt) for opt, field in SENSING_OPTIONS.items() if getattr(args, opt) is not None}
     if mode != "sampled":
@@ -75,10 +82,10 @@ def _sensing(args, pre, mode):
 
 
 def _setup(args, names):
-    """Validate every option, then build the robot, the plan, the controllers and the run's conditions."""
-    from ..plan import Plan
-    from ..presets import preset
-    from ..robot import Delta
+    """Validate every option, then build the robot, the horizon, the controllers and the run's conditions."""
+    from deltactl.model.delta import Delta
+    from deltactl.simulation.horizon import Horizon
+    from deltactl.simulation.presets import preset
 
     pre = preset(args.robot)
     ctrls = {n: make_controller(n, _gains(args, n, pre.gains.get(n, {}))) for n in names}
@@ -86,17 +93,17 @@ def _setup(args, names):
     model = pre.model_params(params, args.mismatch)
     traj = pre.trajectory
     if args.trajectory:
-        from ..trajectory import CsvTrajectory
+        from deltactl.simulation.trajectory_csv import CsvTrajectory
 
         traj = CsvTrajectory(args.trajectory)
     mode = args.mode or pre.mode
     sensing = _sensing(args, pre, mode)
     robot = Delta(params)
-    plan = Plan(robot, duration=args.duration, trajectory=traj, h=args.h, mode=mode,
+    horizon = Horizon(robot, duration=args.duration, trajectory=traj, h=args.h, mode=mode,
                 control_rate=args.control_rate or pre.control_rate, output_rate=args.output_rate)
     scale = pre.disturbance_scale if args.disturbance_scale is None else args.disturbance_scale
     dist = 0.0 if args.no_disturbance else scale
-    return plan, ctrls, model, dist, sensing
+    return horizon, ctrls, model, dist, sensing
 
 
 def provenance(robot):
@@ -106,16 +113,16 @@ def provenance(robot):
             "casadi_version": man["casadi_version"], "c_sha256": robot.library.c_sha256}
 
 
-def _run_one(plan, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None):
+def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None):
     """Run one controller into ``folder`` (streamed; its figure by ``figures``); return its result."""
-    from ..simulation import run_plan
+    from deltactl.simulation.runner import run_horizon
 
     folder.mkdir(exist_ok=True)
-    params = plan.robot.params
-    writer = RunWriter(folder, plan.n_out + 1, params.torque_limit,
+    params = horizon.robot.params
+    writer = RunWriter(folder, horizon.n_out + 1, params.torque_limit,
                        commanded=np.isfinite(params.torque_limit) or bool(sensing and sensing.delay))
     try:
-        res = run_plan(plan, ctrl, model, disturbance=dist, sink=writer, sensing=sensing)
+        res = run_horizon(horizon, ctrl, model, disturbance=dist, sink=writer, sensing=sensing)
     finally:
         writer.close()
     res.options["mismatch"] = mismatch
@@ -153,8 +160,8 @@ def run(args, stdout, stderr):
     staged = StagedFolder(Path(args.out), COMPARE_LAYOUT if compare else RUN_LAYOUT)
     _refuse_other_kind(staged.dest, compare)
     staged.check(args.force)  # before any work: nothing of a refused run is computed or written
-    plan, ctrls, model, dist, sensing = _setup(args, names)
-    prov, say = provenance(plan.robot), _Printer(stdout)
+    horizon, ctrls, model, dist, sensing = _setup(args, names)
+    prov, say = provenance(horizon.robot), _Printer(stdout)
     results, current, t0 = {}, None, time.perf_counter()
     # compare draws its four figures in two worker processes while the runs go on
     with staged, Figures(workers=2 if compare else 0) as figures:
@@ -162,7 +169,7 @@ def run(args, stdout, stderr):
             for name in names:
                 current = name
                 folder = staged.path / name if compare else staged.path
-                results[name] = res = _run_one(plan, ctrls[name], model, dist, folder, prov, args.mismatch,
+                results[name] = res = _run_one(horizon, ctrls[name], model, dist, folder, prov, args.mismatch,
                                                sensing, figures)
                 say(_line(name, res, staged.dest / name if compare else staged.dest))
             if compare:
@@ -179,7 +186,7 @@ def run(args, stdout, stderr):
         say(f"comparison: {staged.dest / 'comparison.md'}, {staged.dest / 'comparison.png'} "
             f"({time.perf_counter() - t0:.2f} s)")
     if args.report:
-        from ..report import write_report
+        from deltactl.visual.report import write_report
 
         say(f"report: {write_report(staged.dest)}")
     bad = [n for n, r in results.items() if not r.complete]

@@ -7,14 +7,14 @@ import math
 import sys
 from pathlib import Path
 
-from .options import integer, number
+from deltactl.cli.options import integer, number
 
 __all__ = ["add_command", "run"]
 
 
 def add_command(sub):
     """Register ``sweep`` and its options on the argparse sub-parsers ``sub``."""
-    from ..sweep import DEFAULT_BATCH_SIZE, DEFAULT_TIMEOUTS
+    from deltactl.sweep import DEFAULT_BATCH_SIZE, DEFAULT_TIMEOUTS
 
     parser = sub.add_parser("sweep", help="Monte-Carlo robustness sweep over model errors and disturbances")
     t = DEFAULT_TIMEOUTS
@@ -54,7 +54,7 @@ def add_command(sub):
 
 def _report(s, out):
     """Print the sweep's outcome: samples done, and per controller its RMS joint error, wins and divergences."""
-    from ..sweep.summary import cell, label
+    from deltactl.sweep.summary import cell, label
 
     print(f"{s['done']} samples ({s['new']} run now, {s['elapsed_s']:.1f} s) -> {s['out']}", file=out)
     for name, e in s["controllers"].items():
@@ -87,7 +87,7 @@ def run(args, stdout=None, stderr=None):
 
     On Ctrl-C the finished batches are kept and the interruption propagates.
     """
-    from ..sweep import parse_range, run_sweep
+    from deltactl.sweep import parse_range, run_sweep
 
     stdout, stderr = stdout or sys.stdout, stderr or sys.stderr
     try:
@@ -111,7 +111,7 @@ def run(args, stdout=None, stderr=None):
         raise
     _report(s, stdout)
     if args.report:
-        from ..report import write_report
+        from deltactl.visual.report import write_report
 
         print(f"report: {write_report(args.out)}", file=stdout)
     return 0

@@ -12,7 +12,7 @@
 
 __all__ = ["COMMANDS", "add_parsers", "run"]
 
-from .options import number
+from deltactl.cli.options import number
 
 #: The subcommands this module handles.
 COMMANDS = ("animate", "report")
@@ -43,14 +43,15 @@ def add_parsers(sub):
 def run(args, stdout=None, stderr=None):
     """Carry out a parsed ``animate`` or ``report`` command; print what was written; return the exit code."""
     if args.command == "animate":
-        from ..animation import animate
+        from deltactl.visual.animation import animate
 
         info = animate(args.dir, out=args.out, fps=args.fps, speed=args.speed, frame=args.frame)
         print(f"animation: {info.path} ({info.frames} frame{'s' if info.frames > 1 else ''} of "
               f"{info.size[0]} x {info.size[1]} px; drawing {info.draw_s:.2f} s, "
               f"encoding {info.encode_s:.2f} s)", file=stdout)
     elif args.command == "report":
-        from ..report import write_report
+        from deltactl.identification import output  # noqa: F401  (registers the identification page)
+        from deltactl.visual.report import write_report
 
         path = write_report(args.dir, animation=not args.no_animation)
         print(f"report: {path} ({path.stat().st_size / 1e6:.2f} MB)", file=stdout)

@@ -9,12 +9,12 @@
   velocities and accelerations.
 - :mod:`~deltactl.identification.estimate`: weighted least squares with honest standard deviations,
   and the physical parameters under a stated assumption (``deltactl identify``).
-- :mod:`~deltactl.identification.report`: ``identified.json``, ``identified.md`` and the figure.
+- :mod:`~deltactl.identification.output`: ``identified.json``, ``identified.md`` and the figure.
 """
 
-from .base import BaseAnalysis, base_analysis, combinations, regressor_rows
-from .estimate import Identification, identified_params, identify, physical_parameters
-from .excitation import Excitation, FourierTrajectory, design_excitation
+from deltactl.identification.base import BaseAnalysis, base_analysis, combinations, regressor_rows
+from deltactl.identification.estimate import Identification, identified_params, identify, physical_parameters
+from deltactl.identification.excitation import Excitation, FourierTrajectory, design_excitation
 
 __all__ = ["BaseAnalysis", "base_analysis", "combinations", "regressor_rows", "Identification", "identify",
            "identified_params", "physical_parameters", "Excitation", "FourierTrajectory", "design_excitation"]

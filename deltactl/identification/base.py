@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from ..contract import BASE_NAMES, BASE_PARAMETERS, REGRESSOR_NAMES, base_matrix
+from deltactl.contract import BASE_NAMES, BASE_PARAMETERS, REGRESSOR_NAMES, base_matrix
 
 __all__ = ["BaseAnalysis", "base_analysis", "combinations", "regressor_rows", "evaluate", "workspace_states",
            "RANK_TOLERANCE", "CHUNK"]

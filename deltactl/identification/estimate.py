@@ -31,9 +31,9 @@ import dataclasses
 
 import numpy as np
 
-from ..contract import BASE_NAMES, BASE_PARAMETERS
-from ..errors import InvalidInput
-from .logs import DEFAULT_CUTOFF, filtered_rows, read_log
+from deltactl.contract import BASE_NAMES, BASE_PARAMETERS
+from deltactl.errors import InvalidInput
+from deltactl.identification.logs import DEFAULT_CUTOFF, filtered_rows, read_log
 
 __all__ = ["Identification", "identify", "weighted_least_squares", "physical_parameters", "identified_params",
            "MAX_INFLATION", "MAX_RELATIVE_STD", "PHYSICAL_NAMES", "ASSUMPTION"]

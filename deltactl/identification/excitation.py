@@ -24,9 +24,9 @@ import math
 
 import numpy as np
 
-from ..errors import InvalidInput
-from ..trajectory import Trajectory
-from .base import evaluate, regressor_rows
+from deltactl.errors import InvalidInput
+from deltactl.identification.base import evaluate, regressor_rows
+from deltactl.simulation.trajectories import Trajectory
 
 __all__ = ["FourierTrajectory", "Excitation", "design_excitation", "home_angles", "default_limits",
            "SINGULARITY_MARGIN", "CSV_COLUMNS", "write_csv"]
@@ -304,7 +304,7 @@ def design_excitation(robot, period=5.0, harmonics=5, speed_limit=None, torque_l
     InvalidInput
         For invalid options, or limits no trajectory of this class meets.
     """
-    from ..validation import integer, positive
+    from deltactl.validation import integer, positive
 
     period, harmonics = positive(period, "period"), integer(harmonics, "harmonics", minimum=1, maximum=20)
     max_iter = integer(max_iter, "max-iter", minimum=1)
@@ -335,7 +335,7 @@ def write_csv(path, excitation, rate=1000.0):
     """Write one period of ``excitation`` at ``rate`` (Hz) with :data:`CSV_COLUMNS` (whole or not at all)."""
     import io
 
-    from ..fileio import atomic_write
+    from deltactl.fileio import atomic_write
 
     traj = excitation.trajectory
     t = np.arange(round(traj.period * rate) + 1) / rate

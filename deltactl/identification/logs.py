@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InvalidInput
-from .base import regressor_rows
+from deltactl.errors import InvalidInput
+from deltactl.identification.base import regressor_rows
 
 __all__ = ["Log", "read_log", "filtered_rows", "Rows", "LOG_COLUMNS", "DEFAULT_CUTOFF", "ORDER", "MIN_ROWS",
            "edge_samples", "decimation", "minimum_samples", "row_correlation"]

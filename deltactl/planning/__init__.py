@@ -12,7 +12,7 @@
 - :mod:`~deltactl.planning.output`: the plan folder (``deltactl plan``).
 """
 
-from .planner import METHODS, CyclePlan, plan_cycle
-from .task import Limits, Task, make_task
+from deltactl.planning.planner import METHODS, CyclePlan, plan_cycle
+from deltactl.planning.task import Limits, Task, make_task
 
 __all__ = ["METHODS", "CyclePlan", "plan_cycle", "Limits", "Task", "make_task"]

@@ -1,4 +1,4 @@
-"""The figure of a plan (``figure.png``), in the style of :mod:`deltactl.plotting` (Agg canvas, no pyplot).
+"""The figure of a plan (``figure.png``), in the style of :mod:`deltactl.visual.figures` (Agg canvas, no pyplot).
 
 (a) the path in 3-D (z down) with the faster baseline's for comparison; (b) the path in the
 vertical plane through pick and place, height above the pick against distance along the
@@ -13,8 +13,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from ..plotting import _LEGEND, DPI, _curves, _save, _stack, _yaxis
-from .path import XY_TOLERANCE
+from deltactl.planning.path import XY_TOLERANCE
+from deltactl.visual.figures import DPI, LEGEND, curves, save, stack, yaxis
 
 __all__ = ["plot_plan"]
 
@@ -41,7 +41,7 @@ def _path_3d(ax, x, xb, labels):
     ax.locator_params(nbins=3)
     ax.tick_params(labelsize=8, pad=0)
     ax.set_title("(a) platform path", loc="left")
-    ax.legend(loc="upper left", **_LEGEND)
+    ax.legend(loc="upper left", **LEGEND)
 
 
 def _path_plane(ax, task, x, xb, z_lift, labels):
@@ -62,7 +62,7 @@ def _path_plane(ax, task, x, xb, z_lift, labels):
     ax.set_xlabel("along pick → place (mm)")
     ax.set_ylabel("height above the pick (mm)")
     ax.set_title(f"(b) vertical plane: lift {lift:g} mm", loc="left")
-    ax.legend(loc="upper center", ncol=3, **_LEGEND)
+    ax.legend(loc="upper center", ncol=3, **LEGEND)
     ax.grid(alpha=0.3)
 
 
@@ -89,8 +89,8 @@ def plot_plan(plan, samples, baseline_x, path):
     sub = gs[:, 1].subgridspec(2, 1, hspace=0.12)
     ax1 = fig.add_subplot(sub[0])
     ax2 = fig.add_subplot(sub[1], sharex=ax1)
-    _curves(ax1, t, u, [f"u{s}" for s in _SUB], 0.9)
-    _curves(ax2, t, dth, [f"θ̇{s}" for s in _SUB], 0.9)
+    curves(ax1, t, u, [f"u{s}" for s in _SUB], 0.9)
+    curves(ax2, t, dth, [f"θ̇{s}" for s in _SUB], 0.9)
     for ax, value in ((ax1, lim.torque), (ax2, lim.speed)):
         if math.isfinite(value):
             for sign in (1, -1):
@@ -99,9 +99,9 @@ def plot_plan(plan, samples, baseline_x, path):
     for ax, text, unit in ((ax1, "joint torque", "N m"), (ax2, "joint rate", "rad/s")):
         ax.margins(x=0.0)
         ax.locator_params(axis="y", nbins=6)
-        _yaxis(ax, text, unit)
+        yaxis(ax, text, unit)
         ax.grid(alpha=0.3)
-    _stack(ax2, (ax1,))
+    stack(ax2, (ax1,))
     ax1.set_title(f"(c) torques, limit ±{lim.torque:g} N m (dashed)", loc="left", y=1.0)
     speed = f"limit ±{lim.speed:g} rad/s (dashed)" if math.isfinite(lim.speed) else "no limit"
     ax2.set_title(f"(d) joint rates, {speed}", loc="left", y=1.0)
@@ -110,5 +110,5 @@ def plot_plan(plan, samples, baseline_x, path):
                  f"{plan.cycle_time_s * 1e3:.0f} ms ({plan.picks_per_minute:.0f} picks/min; "
                  f"{plan.best_baseline} {plan.baselines[plan.best_baseline].duration * 1e3:.0f} ms)",
                  fontsize=13, y=0.975)
-    _save(fig, path)
+    save(fig, path)
     return fig

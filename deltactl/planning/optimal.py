@@ -37,11 +37,11 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..errors import PlanningError
-from ..library import model_function
-from .motion import SplineLeg, torques
-from .path import XY_TOLERANCE
-from .task import PLANNING_FRACTION
+from deltactl.errors import PlanningError
+from deltactl.model.library import model_function
+from deltactl.planning.motion import SplineLeg, torques
+from deltactl.planning.path import XY_TOLERANCE
+from deltactl.planning.task import PLANNING_FRACTION
 
 __all__ = ["optimal_leg", "guess_from", "reversed_guess", "SolveInfo", "INTERVALS", "MAX_REFINEMENTS",
            "CHECK_PER_INTERVAL", "HEIGHT_MARGIN", "BOUND_FACTOR", "JERK_WEIGHT"]

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fileio import Layout, atomic_write
-from ..results import VISUAL_FILES
-from .verify import samples
+from deltactl.fileio import Layout, atomic_write
+from deltactl.planning.verify import samples
+from deltactl.visual.results import VISUAL_FILES
 
 __all__ = ["PLAN_LAYOUT", "PLAN_FILES", "PLAN_CSV_COLUMNS", "write_plan_files", "plan_samples", "provenance"]
 
@@ -36,7 +36,7 @@ def plan_samples(plan):
 
 def provenance(robot):
     """The code that made a plan (as ``metrics.json`` records it for a run)."""
-    from .. import __version__
+    from deltactl._version import __version__
 
     man = robot.library.manifest
     return {"deltactl_version": __version__, "source_hash": man["source_hash"],
@@ -51,7 +51,7 @@ def _csv(data):
 
 def write_plan_files(folder, plan):
     """Write ``trajectory.csv``, ``figure.png`` and ``plan.json`` of ``plan`` into ``folder``."""
-    from .figure import plot_plan
+    from deltactl.planning.figure import plot_plan
 
     folder = Path(folder)
     s = plan_samples(plan)

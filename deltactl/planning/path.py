@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ..errors import InvalidInput
+from deltactl.errors import InvalidInput
 
 __all__ = ["Path", "XY_TOLERANCE", "clearance_violation", "CORNER_SHAPE"]
 

@@ -11,15 +11,15 @@ the same limits, and any faster return would reverse into a faster first leg).
 import dataclasses
 import time
 
-from .. import __version__
-from ..robot import Delta
-from ..validation import choice
-from .motion import Cycle
-from .optimal import INTERVALS, SolveInfo, guess_from, optimal_leg, reversed_guess
-from .region import find_region
-from .task import check_task
-from .timescale import LAWS, BaselineLeg, shortest_duration
-from .verify import OUTPUT_RATE, verify
+from deltactl._version import __version__
+from deltactl.model.delta import Delta
+from deltactl.planning.motion import Cycle
+from deltactl.planning.optimal import INTERVALS, SolveInfo, guess_from, optimal_leg, reversed_guess
+from deltactl.planning.region import find_region
+from deltactl.planning.task import check_task
+from deltactl.planning.timescale import LAWS, BaselineLeg, shortest_duration
+from deltactl.planning.verify import OUTPUT_RATE, verify
+from deltactl.validation import choice
 
 __all__ = ["METHODS", "CyclePlan", "plan_cycle", "reversible"]
 
@@ -122,7 +122,7 @@ def _optimal(robot, task, path, guide):
 
 
 def plan_cycle(task, method="optimal"):
-    """Plan ``task``'s cycle by ``method``, verify it, and return the :class:`CyclePlan`.
+    """Horizon ``task``'s cycle by ``method``, verify it, and return the :class:`CyclePlan`.
 
     Raises
     ------

@@ -12,8 +12,8 @@ import dataclasses
 
 import numpy as np
 
-from .motion import joint_motion
-from .task import SINGULARITY_THRESHOLD
+from deltactl.planning.motion import joint_motion
+from deltactl.planning.task import SINGULARITY_THRESHOLD
 
 __all__ = ["Region", "find_region", "CANDIDATES", "GRID"]
 

@@ -16,12 +16,12 @@ import math
 
 import numpy as np
 
-from ..errors import InvalidInput
-from ..presets import preset
-from ..reference import SINGULARITY_THRESHOLD
-from ..validation import finite_vector3, nonnegative, positive
-from .motion import joint_motion, torques
-from .path import Path
+from deltactl.errors import InvalidInput
+from deltactl.model.delta import SINGULARITY_THRESHOLD
+from deltactl.planning.motion import joint_motion, torques
+from deltactl.planning.path import Path
+from deltactl.simulation.presets import preset
+from deltactl.validation import finite_vector3, nonnegative, positive
 
 __all__ = ["Limits", "Task", "make_task", "check_task", "WORKING_HEIGHT", "STANDARD_ACROSS", "STANDARD_LIFT",
            "PAPER_TORQUE_LIMIT", "SINGULARITY_THRESHOLD", "PATH_SAMPLES", "PLANNING_FRACTION"]

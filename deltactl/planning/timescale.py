@@ -17,9 +17,9 @@ import math
 
 import numpy as np
 
-from ..errors import InvalidInput
-from .motion import Leg, joint_motion, torques
-from .task import PLANNING_FRACTION
+from deltactl.errors import InvalidInput
+from deltactl.planning.motion import Leg, joint_motion, torques
+from deltactl.planning.task import PLANNING_FRACTION
 
 __all__ = ["LAWS", "BaselineLeg", "limit_ratio", "shortest_duration", "CHECK_SAMPLES", "BISECTION_RTOL"]
 

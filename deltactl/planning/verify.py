@@ -23,9 +23,9 @@ import math
 
 import numpy as np
 
-from ..errors import PlanningError
-from .path import clearance_violation
-from .task import SINGULARITY_THRESHOLD
+from deltactl.errors import PlanningError
+from deltactl.planning.path import clearance_violation
+from deltactl.planning.task import SINGULARITY_THRESHOLD
 
 __all__ = ["verify", "replay", "samples", "REPLAY_STEP", "REPLAY_TOLERANCE", "OUTPUT_RATE", "CLEARANCE_ROUNDING"]
 

@@ -17,7 +17,7 @@ workers must be able to import ``deltactl``), or in-process
 (``scheduler="serial"``).  Every wait on a scheduler is bounded
 (:class:`Timeouts`: 10 s to connect, 10 s for its answer, 30 s for a worker).
 Each worker process loads the compiled model and builds the
-:class:`~deltactl.simulation.Plan` once.  Workers of an existing cluster run
+:class:`~deltactl.simulation.runner.Horizon` once.  Workers of an existing cluster run
 about 20 % faster when started with ``MALLOC_MMAP_THRESHOLD_=33554432`` in their
 environment (see :data:`MALLOC_MMAP_THRESHOLD`; LocalClusters made here get it).
 
@@ -42,16 +42,16 @@ Output folder ``DIR`` (it may hold nothing else; results of ``simulate`` or
 Modules: :mod:`.draws` (a sample's draws and a batch's runs), :mod:`.store` (the
 folder, ``samples.csv`` and resume), :mod:`.record` (``sweep.json``),
 :mod:`.execution` and :mod:`.probe` (serial, LocalCluster, scheduler), :mod:`.summary`
-(statistics and Markdown), :func:`deltactl.plotting.plot_sweep` (``summary.png``), :mod:`.runner`
+(statistics and Markdown), :func:`deltactl.sweep.figure.plot_sweep` (``summary.png``), :mod:`.runner`
 (:func:`run_sweep`).
 """
 
-from .draws import DRAW_COLUMNS, draw_sample, run_batch, warm
-from .execution import DEFAULT_TIMEOUTS, MALLOC_MMAP_THRESHOLD, Timeouts, local_client
-from .options import parse_range
-from .runner import DEFAULT_BATCH_SIZE, run_sweep
-from .store import CSV_COLUMNS, SWEEP_FILES, read_samples
-from .summary import summarize
+from deltactl.sweep.draws import DRAW_COLUMNS, draw_sample, run_batch, warm
+from deltactl.sweep.execution import DEFAULT_TIMEOUTS, MALLOC_MMAP_THRESHOLD, Timeouts, local_client
+from deltactl.sweep.options import parse_range
+from deltactl.sweep.runner import DEFAULT_BATCH_SIZE, run_sweep
+from deltactl.sweep.store import CSV_COLUMNS, SWEEP_FILES, read_samples
+from deltactl.sweep.summary import summarize
 
 __all__ = [
     "run_sweep", "run_batch", "draw_sample", "parse_range", "read_samples", "summarize", "local_client",

@@ -13,13 +13,13 @@ import math
 
 import numpy as np
 
-from ..contract import METRIC_KEYS, MISMATCH_SCALED
-from ..controllers import make_controller
-from ..errors import GeneratedCodeError
-from ..simulation import run_plan
+from deltactl.contract import METRIC_KEYS, MISMATCH_SCALED
+from deltactl.control.controllers import make_controller
+from deltactl.errors import GeneratedCodeError
+from deltactl.simulation.runner import run_horizon
 
 __all__ = ["DRAW_COLUMNS", "REAL_RANGES", "draw_sample", "sample_params", "sample_sensing", "run_batch", "batches",
-           "plan_for", "warm"]
+           "horizon_for", "warm"]
 
 #: The draws of a sample, as they appear in ``samples.csv``: the five model factors
 #: (dimensionless), the disturbance scale (dimensionless), the payload (kg), and the robot's
@@ -30,7 +30,7 @@ DRAW_COLUMNS = tuple(f"factor_{n}" for n in MISMATCH_SCALED) + (
 REAL_RANGES = {"coulomb_friction": "coulomb_friction_Nm", "rotor_inertia": "rotor_inertia_kgm2",
                "noise": "noise_rad"}
 
-#: Per-process cache of (duration, h) -> (Delta, Plan): a worker loads the model and builds the
+#: Per-process cache of (duration, h) -> (Delta, Horizon): a worker loads the model and builds the
 #: reference once, then reuses them for every batch.
 _PLANS = {}
 
@@ -99,14 +99,14 @@ def sample_sensing(seed, index, draws):
     """The sensing of a sample: its angle noise (seeded per sample), or None without noise."""
     if draws["noise_rad"] == 0:
         return None
-    from ..sensing import Sensing
+    from deltactl.control.sensing import Sensing
 
     noise_seed = int(np.random.default_rng([int(seed), int(index), 1]).integers(2 ** 62))
     return Sensing(noise=draws["noise_rad"], seed=noise_seed)
 
 
-def plan_for(duration, h, mode="continuous", control_rate=1000.0):
-    """This process's paper robot and its Plan over the paper's circle.
+def horizon_for(duration, h, mode="continuous", control_rate=1000.0):
+    """This process's paper robot and its Horizon over the paper's circle.
 
     Parameters
     ----------
@@ -120,29 +120,29 @@ def plan_for(duration, h, mode="continuous", control_rate=1000.0):
 
     Returns
     -------
-    (Delta, Plan)
+    (Delta, Horizon)
         Built once per process and options.
     """
     key = (float(duration), float(h), mode, float(control_rate))
     entry = _PLANS.get(key)
     if entry is None:
-        from ..params import Params
-        from ..robot import Delta
-        from ..simulation import Plan
+        from deltactl.model.delta import Delta
+        from deltactl.model.params import Params
+        from deltactl.simulation.runner import Horizon
 
         robot = Delta(Params.paper())
-        entry = _PLANS[key] = (robot, Plan(robot, duration=key[0], h=key[1], mode=mode, control_rate=key[3]))
+        entry = _PLANS[key] = (robot, Horizon(robot, duration=key[0], h=key[1], mode=mode, control_rate=key[3]))
     return entry
 
 
-def _plan_of(config):
-    return plan_for(config["duration"], config["h"], config.get("mode", "continuous"),
+def _horizon_of(config):
+    return horizon_for(config["duration"], config["h"], config.get("mode", "continuous"),
                     config.get("control_rate", 1000.0))
 
 
 def warm(duration, h, mode="continuous", control_rate=1000.0):
-    """Build this process's Plan for these options; returns None, so nothing travels back."""
-    plan_for(duration, h, mode, control_rate)
+    """Build this process's Horizon for these options; returns None, so nothing travels back."""
+    horizon_for(duration, h, mode, control_rate)
 
 
 def run_batch(config, indices):
@@ -169,7 +169,7 @@ def run_batch(config, indices):
     GeneratedCodeError
         This process's compiled model is not the one ``source_hash`` names.
     """
-    robot, plan = _plan_of(config)
+    robot, plan = _horizon_of(config)
     want = config.get("source_hash")
     have = robot.library.manifest.get("source_hash")
     if want is not None and have != want:
@@ -184,7 +184,7 @@ def run_batch(config, indices):
         model, plant = sample_params(robot.params, d)
         sensing = sample_sensing(config["seed"], i, d)
         for ctrl in ctrls:
-            res = run_plan(plan, ctrl, model, disturbance=d["disturbance_scale"], params=plant, sensing=sensing)
+            res = run_horizon(plan, ctrl, model, disturbance=d["disturbance_scale"], params=plant, sensing=sensing)
             metrics = [float(res.metrics.get(k, math.nan)) for k in METRIC_KEYS]
             rows.append((int(i), ctrl.name, *(d[c] for c in DRAW_COLUMNS), *metrics,
                          0 if res.complete else 1, res.diverged_at))

@@ -14,10 +14,10 @@ import os
 import queue as _queue
 import time
 
-from ..errors import DeltactlError, InvalidInput, SchedulerError
-from ..validation import positive
-from .draws import run_batch
-from .probe import probe_scheduler
+from deltactl.errors import DeltactlError, InvalidInput, SchedulerError
+from deltactl.sweep.draws import run_batch
+from deltactl.sweep.probe import probe_scheduler
+from deltactl.validation import positive
 
 __all__ = ["Timeouts", "DEFAULT_TIMEOUTS", "as_timeouts", "MALLOC_MMAP_THRESHOLD", "local_client", "cpu_count",
            "dask_client", "serial_batches", "dask_batches"]

@@ -9,9 +9,9 @@ import sys
 
 import numpy as np
 
-from ..controllers import CONTROLLERS
-from ..errors import InvalidInput
-from ..validation import positive
+from deltactl.control.controllers import CONTROLLERS
+from deltactl.errors import InvalidInput
+from deltactl.validation import positive
 
 __all__ = ["parse_range", "parse_controllers", "parse_scheduler", "seconds"]
 
@@ -117,6 +117,6 @@ def parse_scheduler(value):
     value = value.strip()
     if value in ("serial", "local"):
         return None if value == "local" else value
-    from .probe import check_address
+    from deltactl.sweep.probe import check_address
 
     return check_address(value)

@@ -14,7 +14,7 @@ import concurrent.futures
 import socket
 import time
 
-from ..errors import InvalidInput, SchedulerError
+from deltactl.errors import InvalidInput, SchedulerError
 
 __all__ = ["check_address", "probe_scheduler"]
 

@@ -4,8 +4,8 @@ import json
 import math
 import numbers
 
-from ..errors import DeltactlError, InvalidInput
-from ..validation import integer, positive
+from deltactl.errors import DeltactlError, InvalidInput
+from deltactl.validation import integer, positive
 
 __all__ = ["IDENTITY_KEYS", "read_record", "check_resume"]
 

@@ -5,13 +5,13 @@ import sys
 import time
 from pathlib import Path
 
-from ..controllers import make_controller
-from ..errors import InvalidInput, SchedulerError
-from ..validation import choice, integer, positive
-from . import execution, store
-from .draws import REAL_RANGES, batches, plan_for
-from .options import parse_controllers, parse_range, parse_scheduler, seconds
-from .summary import summarize, write_summary
+from deltactl.control.controllers import make_controller
+from deltactl.errors import InvalidInput, SchedulerError
+from deltactl.sweep import execution, store
+from deltactl.sweep.draws import REAL_RANGES, batches, horizon_for
+from deltactl.sweep.options import parse_controllers, parse_range, parse_scheduler, seconds
+from deltactl.sweep.summary import summarize, write_summary
+from deltactl.validation import choice, integer, positive
 
 __all__ = ["run_sweep", "DEFAULT_BATCH_SIZE"]
 
@@ -51,9 +51,9 @@ def _options(samples, controllers, mass_mismatch, disturbance_scale, payload, se
 
 def _record(opt):
     """The sweep's config (what a worker needs) and its record (``sweep.json``)."""
-    from .. import __version__
+    from deltactl._version import __version__
 
-    robot, _ = plan_for(opt["duration"], opt["h"], opt["mode"], opt["control_rate"])  # checked before any worker
+    robot, _ = horizon_for(opt["duration"], opt["h"], opt["mode"], opt["control_rate"])  # checked before any worker
     config = {"controllers": list(opt["controllers"]),
               **{k: list(opt[k]) for k in ("mass_mismatch", "disturbance_scale", "payload", *REAL_RANGES)},
               "seed": opt["seed"], "duration": opt["duration"], "h": opt["h"], "mode": opt["mode"],

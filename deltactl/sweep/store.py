@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..contract import METRIC_KEYS
-from ..errors import InvalidInput
-from ..fileio import Layout, append_lines, atomic_write, check_writable, foreign_entries
-from .draws import DRAW_COLUMNS
-from .record import check_resume, read_record
+from deltactl.contract import METRIC_KEYS
+from deltactl.errors import InvalidInput
+from deltactl.fileio import Layout, append_lines, atomic_write, check_writable, foreign_entries
+from deltactl.sweep.draws import DRAW_COLUMNS
+from deltactl.sweep.record import check_resume, read_record
 
 __all__ = ["CSV_COLUMNS", "HEADER", "SWEEP_FILES", "LAYOUT", "check_folder", "prepare", "append_rows",
            "sort_rows", "read_samples"]

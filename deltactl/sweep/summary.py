@@ -8,15 +8,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..contract import METRIC_KEYS
-from ..fileio import atomic_write
+from deltactl.contract import METRIC_KEYS
+from deltactl.fileio import atomic_write
 
 __all__ = ["summarize", "markdown", "write_summary", "cell", "label"]
 
 
 def label(name):
     """The controller's name as the figures show it (``NN-SMC``)."""
-    from ..plotting import label as plot_label
+    from deltactl.visual.figures import label as plot_label
 
     return plot_label(name)
 
@@ -161,8 +161,8 @@ def markdown(summary, record, complete):
 
 
 def plot_sweep(table, controllers, path):
-    """``summary.png``: :func:`deltactl.plotting.plot_sweep` (imported when drawn: matplotlib is heavy)."""
-    from ..plotting import plot_sweep as draw
+    """``summary.png``: :func:`deltactl.sweep.figure.plot_sweep` (imported when drawn: matplotlib is heavy)."""
+    from deltactl.sweep.figure import plot_sweep as draw
 
     return draw(table, controllers, path)
 

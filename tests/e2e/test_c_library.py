@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from deltactl.contract import CONTROLLER_NAMES, gain_names, paper_circle, paper_disturbance
-from deltactl.controllers import make_controller
-from deltactl.reference import joint_reference
-from deltactl.trajectory import PaperCircle
+from deltactl.control.controllers import make_controller
+from deltactl.simulation.joint_reference import joint_reference
+from deltactl.simulation.trajectories import PaperCircle
 from tests.c_build import EXAMPLES, ROOT, CModel, compile_c, install, parse_named_lines, pkg_config, run
 
 MANIFEST = json.loads((ROOT / "generated" / "manifest.json").read_text())

@@ -19,7 +19,7 @@ from PIL import Image
 from deltactl.cli import main
 from deltactl.contract import METRIC_KEYS
 from deltactl.errors import InvalidInput
-from deltactl.report import markdown_html, write_report
+from deltactl.visual.report import markdown_html, write_report
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 VOID = {"meta", "img", "br", "hr", "wbr", "link", "input", "source"}

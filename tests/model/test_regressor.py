@@ -69,7 +69,7 @@ def test_base_parameters_are_the_rank_of_the_stacked_regressor(robot, reachable)
 
 def _lyapunov_terms(robot, rng, reachable, n=40):
     """At random states with the projection inactive: V-dot of the adaptive loop and its prediction."""
-    from deltactl.controllers import ACTC
+    from deltactl.control.controllers import ACTC
 
     model = robot.params.scaled(1.3)
     ctrl = ACTC(KD=(5.0, 7.0, 9.0), Gamma=rng.uniform(0.01, 1.0, 8))
@@ -112,7 +112,7 @@ def test_adaptive_law_lyapunov_derivative(params, reachable, measured):
 
 def test_adaptation_holds_while_a_commanded_torque_exceeds_adapt_limit(robot, reachable):
     """Anti-windup: dpi_hat = 0 once any |u_i| > adapt_limit; below it the law is untouched."""
-    from deltactl.controllers import ACTC
+    from deltactl.control.controllers import ACTC
 
     model = robot.params.scaled(1.3)
     rng = np.random.default_rng(11)

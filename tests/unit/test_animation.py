@@ -10,10 +10,10 @@ import pytest
 from PIL import Image
 
 from deltactl import Delta, Params
-from deltactl import animation as anim
 from deltactl.cli import main
 from deltactl.contract import RUN_CSV_COLUMNS, paper_circle
 from deltactl.errors import InvalidInput
+from deltactl.visual import animation as anim
 from tests.conftest import record
 
 PLATFORM_RGB = np.array([int(anim.COLOURS["platform"][i:i + 2], 16) for i in (1, 3, 5)])
@@ -209,7 +209,7 @@ def test_a_failed_encode_leaves_the_old_file_whole(circle, tmp_path, monkeypatch
             f.write(b"half a GIF")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("deltactl.visual_io._write_pillow", fail)
+    monkeypatch.setattr("deltactl.visual.frames._write_pillow", fail)
     with pytest.raises(KeyboardInterrupt):
         anim.animate(circle, out=out, fps=5)
     assert out.read_bytes() == b"previous animation" and os.listdir(tmp_path) == ["a.gif"]

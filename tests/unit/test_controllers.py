@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from deltactl.contract import GAINS, gain_names
-from deltactl.controllers import CTC, MAX_H_LAMBDA, NNSMC, SMC, make_controller
+from deltactl.control.controllers import CTC, MAX_H_LAMBDA, NNSMC, SMC, make_controller
 
 
 def test_defaults_are_the_papers_gains():

@@ -8,8 +8,8 @@ from deltactl import Delta, Params, simulate
 from deltactl.cli import main
 from deltactl.identification import design_excitation
 from deltactl.identification.excitation import CSV_COLUMNS, JOINT_RANGE, write_csv
-from deltactl.reference import SINGULARITY_THRESHOLD
-from deltactl.trajectory import CsvTrajectory
+from deltactl.simulation.joint_reference import SINGULARITY_THRESHOLD
+from deltactl.simulation.trajectory_csv import CsvTrajectory
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from deltactl import Params
-from deltactl.library import GeneratedCodeError, Library, build_shared_library
+from deltactl.model.library import GeneratedCodeError, Library, build_shared_library
 from tests import ROOT
 
 NAME = "deltactl_model"

@@ -8,8 +8,8 @@ import pytest
 from deltactl import Delta
 from deltactl.errors import InvalidInput
 from deltactl.planning.task import PAPER_TORQUE_LIMIT, STANDARD_ACROSS, check_task, make_task
-from deltactl.presets import preset
-from deltactl.reference import joint_reference
+from deltactl.simulation.joint_reference import joint_reference
+from deltactl.simulation.presets import preset
 
 
 def test_the_standard_cycle_is_centred_on_each_robots_working_plane():

@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from deltactl import plotting
 from deltactl.fileio import file_mode
+from deltactl.sweep import figure as sweep_figure
+from deltactl.visual import figures as plotting
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN_SIZE = (935, 1430)  # rows, columns of a run figure
@@ -191,7 +192,7 @@ def test_comparison_orders_the_error_curves_on_the_log_axis(tmp_path):
 
 def test_sweep_figure_marks_diverged_runs(tmp_path):
     table = synthetic_table()
-    fig = plotting.plot_sweep(table, ["ctc", "smc", "nnsmc", "actc"], tmp_path / "summary.png")
+    fig = sweep_figure.plot_sweep(table, ["ctc", "smc", "nnsmc", "actc"], tmp_path / "summary.png")
     img = read(tmp_path / "summary.png")
     assert img.shape[:2] == (990, 1320)
     for ax in fig.axes:
@@ -236,11 +237,12 @@ sys.path.insert(0, {str(ROOT)!r})
 import matplotlib
 before = dict.__getitem__(matplotlib.rcParams, "backend")
 import tests.unit.test_plotting as t
-from deltactl import plotting
+from deltactl.visual import figures as plotting
+from deltactl.sweep import figure as sweep_figure
 out = {str(tmp_path)!r}
 plotting.plot_run(t.synthetic_run(n=200), out + "/run.png")
 plotting.plot_comparison({{"smc": t.synthetic_run(n=200)}}, out + "/comparison.png")
-plotting.plot_sweep(t.synthetic_table(samples=3), ["ctc", "smc"], out + "/sweep.png")
+sweep_figure.plot_sweep(t.synthetic_table(samples=3), ["ctc", "smc"], out + "/sweep.png")
 assert "matplotlib.pyplot" not in sys.modules, "pyplot was imported"
 after = dict.__getitem__(matplotlib.rcParams, "backend")
 assert after == before == "svg", (before, after)

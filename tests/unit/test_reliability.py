@@ -5,8 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from deltactl import results, simulate
+from deltactl import simulate
 from deltactl.cli import main
+from deltactl.visual import results
 
 
 def run(capsys, *args):
@@ -93,7 +94,7 @@ def test_a_dangling_link_as_out_is_refused_before_simulating(tmp_path, capsys):
 
 
 def test_cache_errors_name_the_variable(tmp_path, capsys, monkeypatch):
-    from deltactl import library
+    from deltactl.model import library
 
     blocker = tmp_path / "file"
     blocker.write_text("")
@@ -103,7 +104,7 @@ def test_cache_errors_name_the_variable(tmp_path, capsys, monkeypatch):
 
 
 def test_a_broken_compiler_is_named_not_blamed_on_derive(tmp_path, monkeypatch):
-    from deltactl import library
+    from deltactl.model import library
 
     monkeypatch.setenv("DELTACTL_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", "false")

@@ -10,8 +10,8 @@ from deltactl import simulate
 from deltactl.contract import METRIC_KEYS, RUN_CSV_COLUMNS
 from deltactl.errors import InvalidInput, ResultsExist
 from deltactl.fileio import Layout, StagedFolder, atomic_write, check_writable
-from deltactl.metrics import MetricsAccumulator, compute_metrics
-from deltactl.results import RUN_LAYOUT, RunWriter, comparison_markdown, write_run_files
+from deltactl.simulation.metrics import MetricsAccumulator, compute_metrics
+from deltactl.visual.results import RUN_LAYOUT, RunWriter, comparison_markdown, write_run_files
 
 
 def _samples(rng, n=50):
@@ -50,15 +50,15 @@ def test_metrics_in_batches_equal_metrics_at_once(rng):
 
 def test_streamed_trajectory_csv_is_the_run(robot, tmp_path, monkeypatch):
     """Streamed in pieces (a tiny buffer), the CSV holds every sample, the result every k-th for the figure."""
-    import deltactl.results as results
+    import deltactl.visual.results as results
 
     monkeypatch.setattr(results, "KEEP_SAMPLES", 64)
     monkeypatch.setattr(results, "FIGURE_SAMPLES", 50)
-    from deltactl.simulation import Plan, run_plan
+    from deltactl.simulation.runner import Horizon, run_horizon
 
-    plan = Plan(robot, duration=0.2)
+    plan = Horizon(robot, duration=0.2)
     writer = RunWriter(tmp_path, plan.n_out + 1)
-    res = run_plan(plan, "smc", robot.params.scaled(1.3), sink=writer)
+    res = run_horizon(plan, "smc", robot.params.scaled(1.3), sink=writer)
     ref = simulate("smc", robot=robot, duration=0.2)
     data = np.loadtxt(tmp_path / "trajectory.csv", delimiter=",", skiprows=1)
     assert (tmp_path / "trajectory.csv").read_text().splitlines()[0] == ",".join(RUN_CSV_COLUMNS)

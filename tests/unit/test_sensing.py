@@ -1,7 +1,7 @@
 """Saturation, encoder quantisation, noise, velocity filter and delay: each reconstructed from the outputs.
 
 Each test rebuilds what the loop must have done from the documented formulas
-(``deltactl.sensing``) and the run's own outputs, so it fails if any effect were not
+(``deltactl.control.sensing``) and the run's own outputs, so it fails if any effect were not
 applied (or applied differently).
 """
 
@@ -13,7 +13,7 @@ import pytest
 
 from deltactl import Params, simulate
 from deltactl.cli import main
-from deltactl.sensing import Sensing
+from deltactl.control.sensing import Sensing
 
 
 def _clip(u, lim):
@@ -156,7 +156,7 @@ def test_industrial_preset_runs_its_task_under_its_conditions(tmp_path, capsys):
     assert rec["max_abs_torque_Nm"] <= 400.0
     header = (tmp_path / "o" / "trajectory.csv").read_text().splitlines()[0]
     assert header.endswith("u1,u2,u3,u_cmd1,u_cmd2,u_cmd3")
-    from deltactl.presets import preset
+    from deltactl.simulation.presets import preset
 
     assert Params.industrial() == preset("industrial").params
 
@@ -165,8 +165,8 @@ def test_industrial_gains_are_the_papers_with_the_torque_gains_scaled():
     """docs/real-robot.md: rate gains kept, torque gains x INDUSTRIAL_GAIN_SCALE, for every controller."""
     import numpy as np
 
-    from deltactl.controllers import CONTROLLERS
-    from deltactl.presets import INDUSTRIAL_GAIN_SCALE, preset
+    from deltactl.control.controllers import CONTROLLERS
+    from deltactl.simulation.presets import INDUSTRIAL_GAIN_SCALE, preset
 
     torque_gains = {"ctc": (), "smc": ("Kpd", "Ks"), "nnsmc": ("Kpd", "gamma"), "pd": ("Kp", "Kd"), "actc": ("KD",)}
     assert set(torque_gains) == set(CONTROLLERS)

@@ -1,11 +1,12 @@
-"""``simulate`` and ``Plan`` as an API: samples and timing, the sampled hold, divergence, plan reuse, refusals."""
+"""``simulate`` and ``Horizon`` as an API: samples and timing, the sampled hold, divergence, plan reuse, refusals."""
 
 import numpy as np
 import pytest
 
 from deltactl import SimulationDiverged, simulate
-from deltactl.controllers import SMC
-from deltactl.simulation import Plan
+from deltactl.control.controllers import SMC
+from deltactl.simulation.horizon import Horizon
+from deltactl.simulation.runner import run_horizon
 
 
 def test_sampled_mode_holds_torque_over_each_period(robot):
@@ -32,9 +33,9 @@ def test_divergence_stops_with_time_and_keeps_samples(robot):
     assert np.all(np.isfinite(r.theta)) and np.all(np.isfinite(r.u))
 
 
-def test_plan_reuse_matches_simulate(robot, params):
-    plan = Plan(robot, duration=0.1)
-    a = plan.run(SMC(), params.scaled(1.3))
+def test_horizon_reuse_matches_simulate(robot, params):
+    horizon = Horizon(robot, duration=0.1)
+    a = run_horizon(horizon, SMC(), params.scaled(1.3))
     b = simulate("smc", robot=robot, duration=0.1)
     np.testing.assert_array_equal(a.theta, b.theta)
 

@@ -9,8 +9,9 @@ import pytest
 
 from deltactl import sweep
 from deltactl.contract import MISMATCH_SCALED
-from deltactl.controllers import make_controller
+from deltactl.control.controllers import make_controller
 from deltactl.errors import DeltactlError, GeneratedCodeError, InvalidInput
+from deltactl.simulation.runner import run_horizon
 from deltactl.sweep import draws
 from tests.sweep_support import FAST, reference, rows, stub_figure
 
@@ -35,12 +36,12 @@ def test_a_row_is_the_run_of_its_draws():
                   payload=[0.0, 0.5], seed=5, duration=0.05, h=1e-4)
     (row,) = sweep.run_batch(config, [11])
     d = sweep.draw_sample(5, 11, (0.7, 1.3), (0.0, 2.0), (0.0, 0.5))
-    robot, plan = draws.plan_for(0.05, 1e-4)
+    robot, horizon = draws.horizon_for(0.05, 1e-4)
     base = robot.params
     model, plant = draws.sample_params(base, d)
     assert model.m1 == base.m1 * d["factor_m1"] and model.I2 == base.I2 * d["factor_I2"]
     assert plant.payload == d["payload_kg"] and plant.mP == base.mP and plant.m1 == base.m1
-    res = plan.run(make_controller("smc"), model, disturbance=d["disturbance_scale"], params=plant)
+    res = run_horizon(horizon, make_controller("smc"), model, disturbance=d["disturbance_scale"], params=plant)
     got = dict(zip(sweep.CSV_COLUMNS, row))
     assert got["sample"] == 11 and got["controller"] == "smc" and got["diverged"] == 0
     assert got["diverged_at_s"] is None

@@ -1,13 +1,13 @@
 """Trajectories and the joint reference: the paper's circle, user callables, and the reference the
-runtime computes (``deltactl.reference.joint_reference``, from each leg's loop closure) against
+runtime computes (``deltactl.simulation.joint_reference.joint_reference``, from each leg's loop closure) against
 ``ik`` and the Jacobian: ``theta_d = ik(x_d)``, ``dtheta_d = J^-1 dx_d``,
 ``ddtheta_d = J^-1 (ddx_d - Jdot dtheta_d)``."""
 
 import numpy as np
 import pytest
 
-from deltactl.reference import joint_reference
-from deltactl.trajectory import CallableTrajectory, PaperCircle, as_trajectory
+from deltactl.simulation.joint_reference import joint_reference
+from deltactl.simulation.trajectories import CallableTrajectory, PaperCircle, as_trajectory
 from tests.reference import loops
 
 

@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 from scipy.interpolate import make_smoothing_spline
 
-from deltactl import smoothing, trajectory_file
 from deltactl.errors import InvalidInput, InvalidType
-from deltactl.reference import joint_reference
-from deltactl.smoothing import natural_spline as _natural
-from deltactl.trajectory import CsvTrajectory, PaperCircle, Trajectory
-from deltactl.trajectory_file import read_trajectory_csv
+from deltactl.simulation import smoothing
+from deltactl.simulation import trajectory_csv as trajectory_file
+from deltactl.simulation.joint_reference import joint_reference
+from deltactl.simulation.smoothing import natural_spline as _natural
+from deltactl.simulation.trajectories import PaperCircle, Trajectory
+from deltactl.simulation.trajectory_csv import CsvTrajectory, read_trajectory_csv
 
 CIRCLE = PaperCircle()  # x = 0.3 (1 - cos 2 pi t), y = 0.3 sin 2 pi t, z = 0.7
 
@@ -176,11 +177,11 @@ def test_header_that_is_neither_numbers_nor_names(tmp_path):
 def test_file_without_header_is_read_as_txyz_and_says_so(tmp_path, caplog):
     t, rows = _circle(100)
     path = _write(tmp_path / "n.csv", rows, header=None)
-    with caplog.at_level(logging.INFO, logger="deltactl.trajectory"):
+    with caplog.at_level(logging.INFO, logger="deltactl.simulation.trajectories"):
         traj = CsvTrajectory(path)
     assert len(read_trajectory_csv(path)[0]) == 100
     np.testing.assert_allclose(traj(t)[0], rows[:, 1:], atol=1e-11)
-    rec = [r for r in caplog.records if r.name == "deltactl.trajectory"]
+    rec = [r for r in caplog.records if r.name == "deltactl.simulation.trajectories"]
     assert len(rec) == 1 and rec[0].levelno == logging.INFO and "no header" in rec[0].getMessage()
 
 

@@ -8,9 +8,9 @@ import numpy as np
 from deltactl import Delta, Params
 from deltactl.cli import main
 from deltactl.contract import base_matrix
-from deltactl.controllers import ACTC
-from deltactl.plan import Plan
-from deltactl.simulation import run_plan
+from deltactl.control.controllers import ACTC
+from deltactl.simulation.horizon import Horizon
+from deltactl.simulation.runner import run_horizon
 
 #: bench/adaptive.py's tuned gains.
 TUNED = ACTC(Lambda=20.0, KD=10.0, Gamma=10 * np.asarray(ACTC().Gamma))
@@ -36,8 +36,8 @@ def test_sweep_runs_the_adaptive_controller(tmp_path, capsys):
 
 def _step(ctrl, disturbance=True, step=0.2, end=0.4):
     p = Params.paper()
-    a = run_plan(Plan(Delta(p), duration=step), ctrl, p.scaled(1.3), disturbance=disturbance)
-    b = run_plan(Plan(Delta(dataclasses.replace(p, payload=0.5)), duration=end - step, t0=step), ctrl,
+    a = run_horizon(Horizon(Delta(p), duration=step), ctrl, p.scaled(1.3), disturbance=disturbance)
+    b = run_horizon(Horizon(Delta(dataclasses.replace(p, payload=0.5)), duration=end - step, t0=step), ctrl,
                  p.scaled(1.3), disturbance=disturbance, initial=a.final_state)
     return a, b
 
@@ -49,7 +49,7 @@ def test_chained_runs_are_one_run_and_the_estimate_follows_the_payload():
     p, X = Params.paper(), None
     for k in range(4):
         robot = Delta(p if k < 2 else dataclasses.replace(p, payload=0.5))
-        X = run_plan(Plan(robot, duration=0.1, t0=0.1 * k), TUNED, p.scaled(1.3), disturbance=False,
+        X = run_horizon(Horizon(robot, duration=0.1, t0=0.1 * k), TUNED, p.scaled(1.3), disturbance=False,
                      initial=X).final_state
     np.testing.assert_allclose(X, b.final_state, rtol=0, atol=1e-12)
     B = base_matrix(p.L1, p.L2)
@@ -78,7 +78,7 @@ def test_estimates_do_not_wind_up_while_the_drive_saturates():
     masses_and_inertias = slice(state_slices("actc")["pi_hat"].start, state_slices("actc")["pi_hat"].start + 5)
     final = {}
     for name, ctrl in (("wound", ACTC(adapt_limit=math.inf)), ("held", ACTC())):
-        r = run_plan(Plan(Delta(p), duration=2.0), ctrl, p.scaled(1.3))
+        r = run_horizon(Horizon(Delta(p), duration=2.0), ctrl, p.scaled(1.3))
         assert r.complete and r.metrics["saturated_fraction"] > 0.5
         final[name] = r.final_state[masses_and_inertias] / pi0
     assert final["wound"].max() > 10  # measured 12.1 (m2)

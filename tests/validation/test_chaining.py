@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from deltactl import simulate
-from deltactl.controllers import CTC, SMC
+from deltactl.control.controllers import CTC, SMC
 from tests.reference.derive_ode import cvodes_run
 
 
@@ -53,13 +53,13 @@ def test_rk4_chaining_against_cvodes_of_the_derive_law(robot, params, name, meas
 @pytest.mark.parametrize("mode", ["continuous", "sampled"])
 def test_a_run_in_many_chunks_equals_one_chunk(robot, controller, mode, monkeypatch):
     """The state (NN-SMC's W with it) is carried across chunks; a long horizon recomputes its reference."""
-    import deltactl.plan as plan_module
+    import deltactl.simulation.horizon as plan_module
 
     kw = dict(robot=robot, duration=0.3, mode=mode, output_rate=2000.0)
     whole = simulate(controller, **kw)
     monkeypatch.setattr(plan_module, "CHUNK_STEPS", 700)  # 3000 steps in 5 chunks (rounded to periods)
     monkeypatch.setattr(plan_module, "CACHE_STAGES", 1001)  # and the reference computed per chunk
-    plan = plan_module.Plan(robot, duration=0.3, mode=mode, output_rate=2000.0)
+    plan = plan_module.Horizon(robot, duration=0.3, mode=mode, output_rate=2000.0)
     assert len(list(plan.chunks())) >= 4 and plan._chunks is None
     parts = simulate(controller, **kw)
     np.testing.assert_array_equal(parts.t, whole.t)

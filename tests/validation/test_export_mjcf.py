@@ -16,7 +16,7 @@ import pytest
 from deltactl import Delta, Params
 from deltactl.cli import main
 from deltactl.cli.options import robot_params
-from deltactl.mjcf import mjcf_xml
+from deltactl.model.mjcf import mjcf_xml
 from tests.mj_delta import MjDelta, projected_statics
 
 #: The paper's robot and two others, as a user gives them (the last one with a --home: at the

@@ -15,11 +15,11 @@ import pytest
 
 from deltactl import Delta, Params, simulate
 from deltactl.contract import BASE_NAMES, base_matrix, regressor_values
+from deltactl.control.sensing import Sensing
 from deltactl.errors import InvalidInput
 from deltactl.identification import base_analysis, design_excitation, identified_params, identify
 from deltactl.identification.estimate import physical_parameters
 from deltactl.identification.logs import Log
-from deltactl.sensing import Sensing
 
 NOISE = 0.02  #: torque noise, N m (standard deviation, white at 1 kHz)
 COUNTS = 2 ** 16  #: encoder counts per motor revolution

@@ -14,7 +14,7 @@ import pytest
 
 from deltactl import Delta, Params
 from deltactl.contract import GAINS, MODEL_OWN, PARAM_NAMES, STAGES, gain_names, state_size
-from deltactl.controllers import CTC, NNSMC, SMC
+from deltactl.control.controllers import CTC, NNSMC, SMC
 from tests.reference import laws
 
 #: Relative agreement required of the compiled laws and steps: rounding (measured 0 to 1.4e-15; any

@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 
 from deltactl import Delta, Params, simulate
-from deltactl.controllers import CTC, NNSMC, SMC
+from deltactl.control.controllers import CTC, NNSMC, SMC
 from tests.reference import loops
 
 T = 0.3  # s, the horizon of the rounding-level comparisons

@@ -1,6 +1,6 @@
 """Independent validation of the compiled dynamics against a MuJoCo model of the robot.
 
-MuJoCo builds the robot from rigid bodies (``deltactl.mjcf``): 15 velocity
+MuJoCo builds the robot from rigid bodies (``deltactl.model.mjcf``): 15 velocity
 coordinates (3 hinges, 3 ball joints, 3 platform slides) and 9 loop-closure
 equations.  The statics compare MuJoCo's mass matrix and bias forces, projected
 onto the loop-closure manifold by a velocity basis ``R_mj`` (nv x 3) built
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from deltactl import Delta, Params
-from deltactl.mjcf import NQ, NV, mjcf_xml
+from deltactl.model.mjcf import NQ, NV, mjcf_xml
 from tests import ROOT
 from tests.conftest import record
 from tests.mj_delta import MjDelta
@@ -54,8 +54,8 @@ def _configs(robot, reachable, rng, n=6):
 
 
 def test_mjcf_module_does_not_import_mujoco():
-    code = ("import sys, deltactl.mjcf as m; m.mjcf_xml(); "
-            "assert 'mujoco' not in sys.modules, 'deltactl.mjcf imported mujoco'")
+    code = ("import sys, deltactl.model.mjcf as m; m.mjcf_xml(); "
+            "assert 'mujoco' not in sys.modules, 'deltactl.model.mjcf imported mujoco'")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60,
                    cwd=ROOT)
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from deltactl import simulate
-from deltactl.controllers import NNSMC
-from deltactl.trajectory import PaperCircle
+from deltactl.control.controllers import NNSMC
+from deltactl.simulation.trajectories import PaperCircle
 
 
 @pytest.fixture(scope="module")

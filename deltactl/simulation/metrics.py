@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .contract import METRIC_KEYS
+from deltactl.contract import METRIC_KEYS
 
 __all__ = ["METRIC_KEYS", "MetricsAccumulator", "compute_metrics"]
 

@@ -5,7 +5,7 @@ Every folder is staged beside its destination and swapped in whole
 half-written result or a mix of two runs, and ``--force`` removes only the files
 deltactl writes (:data:`RUN_LAYOUT`, :data:`COMPARE_LAYOUT`).  A run's samples are
 streamed to ``trajectory.csv`` by :class:`RunWriter` (a sink of
-:func:`deltactl.simulation.run_plan`), so a long run needs memory for a bounded
+:func:`deltactl.simulation.runner.run_horizon`), so a long run needs memory for a bounded
 number of samples, not for its duration.
 """
 
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .contract import COMMANDED_CSV_COLUMNS, METRIC_KEYS, RUN_CSV_COLUMNS
-from .fileio import Layout
-from .metrics import MetricsAccumulator
+from deltactl.contract import COMMANDED_CSV_COLUMNS, METRIC_KEYS, RUN_CSV_COLUMNS
+from deltactl.fileio import Layout
+from deltactl.simulation.metrics import MetricsAccumulator
 
 __all__ = ["RUN_LAYOUT", "COMPARE_LAYOUT", "RunWriter", "Figures", "write_run_files", "write_comparison_files",
            "run_record", "comparison_markdown", "VISUAL_FILES"]
@@ -56,7 +56,7 @@ class RunWriter:
     Up to :data:`KEEP_SAMPLES` samples are kept and written at the end in one piece;
     beyond, they are written in batches and only every k-th sample is kept for the
     figure (``total``: the samples expected, to choose k).  :meth:`finish` returns a
-    :class:`~deltactl.simulation.SimulationResult` whose arrays are the kept samples
+    :class:`~deltactl.simulation.runner.SimulationResult` whose arrays are the kept samples
     and whose metrics cover every sample.
     """
 
@@ -71,7 +71,7 @@ class RunWriter:
         self._seen = 0
 
     def add(self, *cols):
-        """Take a batch of consecutive samples (the columns of :data:`deltactl.simulation.SAMPLE_FIELDS`)."""
+        """Take a batch of consecutive samples (the columns of :data:`deltactl.simulation.runner.SAMPLE_FIELDS`)."""
         self._held.append(cols)
         self._n_held += len(cols[0])
         if self._n_held > KEEP_SAMPLES:
@@ -92,7 +92,7 @@ class RunWriter:
 
     def finish(self, wall, complete, diverged_at, message, options):
         """Write what is held, close the file, and return the result (kept samples, all-sample metrics)."""
-        from .simulation import SimulationResult
+        from deltactl.simulation.runner import SimulationResult
 
         self._flush()
         self._file.close()
@@ -113,7 +113,7 @@ class RunWriter:
 
 def _draw(kind, *args):
     """Draw one figure (run in a worker process, so it returns nothing to pickle)."""
-    from . import plotting
+    from deltactl.visual import figures as plotting
 
     getattr(plotting, kind)(*args)
 
@@ -142,14 +142,14 @@ class Figures:
                 import multiprocessing
 
                 ctx = multiprocessing.get_context("forkserver")
-                ctx.set_forkserver_preload(["deltactl.plotting"])
+                ctx.set_forkserver_preload(["deltactl.visual.figures"])
                 self._pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx)
                 self._futures = [self._pool.submit(_draw, "label", "")]  # start the imports now
             except (OSError, ImportError):
                 self._pool = None
 
     def draw(self, kind, *args):
-        """Draw ``deltactl.plotting.<kind>(*args)`` now or in a worker."""
+        """Draw ``deltactl.visual.figures.<kind>(*args)`` now or in a worker."""
         if self._pool is None:
             _draw(kind, *args)
         else:
@@ -185,7 +185,7 @@ def write_run_files(folder, res, provenance, figures=None):
 
 def write_comparison_files(folder, results, provenance, figures=None):
     """``comparison.json``, ``comparison.md`` and ``comparison.png`` of finished runs."""
-    from .controllers import LABELS
+    from deltactl.control.controllers import LABELS
 
     folder = Path(folder)
     table = {name: run_record(res, provenance) for name, res in results.items()}

@@ -1,9 +1,9 @@
-"""Closed-loop simulation: :func:`simulate` one controller, or :func:`run_plan` on a reused :class:`Plan`.
+"""Closed-loop simulation: :func:`simulate` one controller, or :func:`run_horizon` on a reused :class:`Horizon`.
 
-The loop runs in compiled code chunk by chunk (:mod:`deltactl.engines`); here the
+The loop runs in compiled code chunk by chunk (:mod:`deltactl.simulation.engines`); here the
 outputs are checked for divergence and handed to a sink: :class:`Collector` keeps
 them (the :class:`SimulationResult` of the API), and the results writer streams them
-to ``trajectory.csv`` (:mod:`deltactl.results`), so a long run needs memory for one
+to ``trajectory.csv`` (:mod:`deltactl.visual.results`), so a long run needs memory for one
 chunk, not for its duration.
 """
 
@@ -12,22 +12,22 @@ import time
 
 import numpy as np
 
-from .contract import SHARED
-from .controllers import make_controller
-from .engines import make_engine
-from .errors import InvalidInput, InvalidType, SimulationDiverged
-from .metrics import MetricsAccumulator
-from .params import Params
-from .plan import Plan
-from .validation import choice
+from deltactl.contract import SHARED
+from deltactl.control.controllers import make_controller
+from deltactl.errors import InvalidInput, InvalidType, SimulationDiverged
+from deltactl.model.params import Params
+from deltactl.simulation.engines import make_engine
+from deltactl.simulation.horizon import Horizon
+from deltactl.simulation.metrics import MetricsAccumulator
+from deltactl.validation import choice
 
-__all__ = ["simulate", "run_plan", "Plan", "SimulationResult", "SimulationDiverged", "Collector", "SAMPLE_FIELDS",
+__all__ = ["simulate", "run_horizon", "Horizon", "SimulationResult", "SimulationDiverged", "Collector", "SAMPLE_FIELDS",
            "disturbance_torque"]
 
 
 def disturbance_torque(t, scale=1.0):
     """The paper's joint disturbance ``scale * [sin 20t, cos 20t, sin 20t]`` (N m), shape (N, 3)."""
-    from .contract import paper_disturbance
+    from deltactl.contract import paper_disturbance
 
     return np.column_stack(paper_disturbance(np.asarray(t, float), scale))
 
@@ -103,8 +103,8 @@ class Collector:
                                 message=message, options=options, u_cmd=u_cmd)
 
 
-def _check_params(plan, model_params, params):
-    robot = plan.robot.params
+def _check_params(horizon, model_params, params):
+    robot = horizon.robot.params
     for other, what in ((model_params, "model_params"), (params, "params")):
         if not isinstance(other, Params):
             raise InvalidType(f"{what} must be a deltactl.Params")
@@ -115,17 +115,17 @@ def _check_params(plan, model_params, params):
 
 def _model_vector(p, p_hat):
     """The controllers' parameter vector as the continuous loop forms it: shared entries from ``p``."""
-    from .contract import MODEL_OWN, PARAM_NAMES
+    from deltactl.contract import MODEL_OWN, PARAM_NAMES
 
     own = np.array([n in MODEL_OWN for n in PARAM_NAMES])
     return np.where(own, p_hat, p)
 
 
-def _min_mass_eig(plan, params):
+def _min_mass_eig(horizon, params):
     """Smallest eigenvalue of the plant's M_theta along the reference (kg m^2)."""
-    th = np.hstack([c.ref[0:3] for c in plan.chunks()])
+    th = np.hstack([c.ref[0:3] for c in horizon.chunks()])
     th = th[:, ::max(1, th.shape[1] // 400)]
-    M = plan.robot.library.buffered("mass_matrix", th.shape[1])(th, params.as_vector())[0]
+    M = horizon.robot.library.buffered("mass_matrix", th.shape[1])(th, params.as_vector())[0]
     M = M.reshape(3, th.shape[1], 3).transpose(1, 0, 2)
     return float(np.min(np.linalg.eigvalsh(M)))
 
@@ -148,62 +148,62 @@ class _Divergence:
         return k, x, "non-finite state or torque" if not finite[k] else "left the workspace"
 
 
-def _inputs(plan, ctrl, params, model_params, sensing):
+def _inputs(horizon, ctrl, params, model_params, sensing):
     """The run's vectors, torque limit and sensing (checked), for the engines."""
-    from .engines import Inputs
+    from deltactl.simulation.engines import Inputs
 
     if sensing is not None:
-        from .sensing import Sensing
+        from deltactl.control.sensing import Sensing
 
         if not isinstance(sensing, Sensing):
-            raise InvalidType("sensing must be a deltactl.sensing.Sensing")
+            raise InvalidType("sensing must be a deltactl.control.sensing.Sensing")
         if sensing.ideal:
             sensing = None
-        elif plan.mode != "sampled":
+        elif horizon.mode != "sampled":
             raise InvalidInput("sensing (encoder, noise, velocity filter, delay) applies to the sampled mode; "
                                "use mode='sampled'")
-        elif sensing.delay * plan.n_sub > plan.n:
+        elif sensing.delay * horizon.n_sub > horizon.n:
             raise InvalidInput(f"a delay of {sensing.delay} control periods is longer than the run "
-                               f"({plan.n // plan.n_sub} periods)")
-    period = plan.n_sub * plan.h
+                               f"({horizon.n // horizon.n_sub} periods)")
+    period = horizon.n_sub * horizon.h
     return Inputs(params.as_vector(), model_params.as_vector(), ctrl.gains_for(model_params), params.torque_limit,
                   sensing,
                   sensing.resolution(params) if sensing else 0.0, sensing.filter_pole(period) if sensing else 0.0)
 
 
-def _final_sample(plan, eng, lib, ctrl, S, last, inputs):
+def _final_sample(horizon, eng, lib, ctrl, S, last, inputs):
     """The last output sample's state and requested torque: the law at the final state (continuous), or the
     torque held over the last period (sampled)."""
     chunk, u_last = last
     X = np.asarray(S)[:eng.nx]
-    if plan.mode == "sampled":
+    if horizon.mode == "sampled":
         return X, u_last, chunk
     u = lib[f"control_{ctrl.name}"](X, chunk.ref[:, -1], _model_vector(inputs.p, inputs.p_hat), inputs.gains)[0]
     return X, np.asarray(u).ravel(), chunk
 
 
-def run_plan(plan, controller, model_params, disturbance=True, params=None, engine="compiled", sink=None,
+def run_horizon(horizon, controller, model_params, disturbance=True, params=None, engine="compiled", sink=None,
              sensing=None, initial=None):
-    """Run one closed loop over ``plan``; return the sink's result (``complete`` False on divergence).
+    """Run one closed loop over ``horizon``; return the sink's result (``complete`` False on divergence).
 
     Parameters
     ----------
-    plan : Plan
+    horizon : Horizon
     controller : str or controller instance
     model_params : Params
         The controllers' model (the robot's geometry, its own inertia and friction).
     disturbance : bool, float or callable
         As in :func:`simulate`.
     params : Params, optional
-        The plant, if not ``plan.robot.params``; it must keep the robot's geometry.
+        The plant, if not ``horizon.robot.params``; it must keep the robot's geometry.
     engine : {"compiled", "python"}
     sink : object, optional
-        Receives the samples (:class:`Collector` by default; see :mod:`deltactl.results`).
-    sensing : deltactl.sensing.Sensing, optional
+        Receives the samples (:class:`Collector` by default; see :mod:`deltactl.visual.results`).
+    sensing : deltactl.control.sensing.Sensing, optional
         Encoder, noise, velocity filter and delay of the sampled mode (default ideal).
     initial : array_like, optional
         The closed-loop state ``X`` to start from (e.g. a previous run's ``final_state``, to
-        continue it on a plan with ``t0`` at its end: a robot that changes mid-run); default
+        continue it on a horizon with ``t0`` at its end: a robot that changes mid-run); default
         the reference at ``t0`` and the controller's own initial state.
 
     Returns
@@ -211,25 +211,25 @@ def run_plan(plan, controller, model_params, disturbance=True, params=None, engi
     SimulationResult
         With ``final_state``, the closed-loop state after the last step.
     """
-    from .engines import applied
+    from deltactl.simulation.engines import applied
 
     ctrl = make_controller(controller)
-    params = plan.robot.params if params is None else params
-    _check_params(plan, model_params, params)
+    params = horizon.robot.params if params is None else params
+    _check_params(horizon, model_params, params)
     choice(engine, "engine", ("compiled", "python"))
-    func, scale = plan.disturbance_spec(disturbance)
-    inputs = _inputs(plan, ctrl, params, model_params, sensing)
-    ctrl.check_stiffness(plan.h, lambda: _min_mass_eig(plan, params))
-    lib, sink = plan.robot.library, Collector(params.torque_limit) if sink is None else sink
-    eng = make_engine(lib, ctrl.name, plan, engine, inputs.sensing)
-    ref0 = plan.reference_at_start()
+    func, scale = horizon.disturbance_spec(disturbance)
+    inputs = _inputs(horizon, ctrl, params, model_params, sensing)
+    ctrl.check_stiffness(horizon.h, lambda: _min_mass_eig(horizon, params))
+    lib, sink = horizon.robot.library, Collector(params.torque_limit) if sink is None else sink
+    eng = make_engine(lib, ctrl.name, horizon, engine, inputs.sensing)
+    ref0 = horizon.reference_at_start()
     X0 = np.concatenate([ref0[0:6], ctrl.initial_state(model_params)]) if initial is None else \
         _initial(initial, eng.nx)
     S = eng.initial(X0, ref0, inputs)
-    check, k, h, lim = _Divergence(lib, inputs.p), plan.k_out, plan.h, inputs.limit
+    check, k, h, lim = _Divergence(lib, inputs.p), horizon.k_out, horizon.h, inputs.limit
     wall, complete, diverged_at, message, last, kept = 0.0, True, None, "", None, 0
-    for chunk in plan.chunks():
-        d = plan.disturbance_at(chunk, func, scale)
+    for chunk in horizon.chunks():
+        d = horizon.disturbance_at(chunk, func, scale)
         X_first = np.asarray(S)[:eng.nx]
         t0 = time.perf_counter()
         S, Xs, us = eng.run(S, chunk, d, inputs)
@@ -239,27 +239,27 @@ def run_plan(plan, controller, model_params, disturbance=True, params=None, engi
         keep = chunk.samples if bad is None else bad
         kept += keep
         idx = np.arange(keep)
-        sink.add(plan.t0 + (chunk.first + idx) * k * h, starts[idx, :3], starts[idx, 3:6],
+        sink.add(horizon.t0 + (chunk.first + idx) * k * h, starts[idx, :3], starts[idx, 3:6],
                  chunk.ref_at(2 * k * idx)[0:3].T, x[idx], chunk.x_samples[idx], applied(us[idx], lim), us[idx])
         if bad is not None:
-            complete, diverged_at = False, plan.t0 + (chunk.first + bad) * k * h
+            complete, diverged_at = False, horizon.t0 + (chunk.first + bad) * k * h
             message = f"simulation diverged at t = {diverged_at:.4f} s ({why})"
             break
         last = (chunk, us[-1])
     if complete:
-        X, u_end, chunk = _final_sample(plan, eng, lib, ctrl, S, last, inputs)
+        X, u_end, chunk = _final_sample(horizon, eng, lib, ctrl, S, last, inputs)
         bad, x, why = check.first_bad(X[None, :], u_end[None, :])
         if bad is None:
             kept += 1
-            sink.add(np.array([plan.t0 + plan.n * h]), X[None, :3], X[None, 3:6], chunk.ref[0:3, -1][None, :], x,
+            sink.add(np.array([horizon.t0 + horizon.n * h]), X[None, :3], X[None, 3:6], chunk.ref[0:3, -1][None, :], x,
                      chunk.x_samples[-1:], applied(u_end[None, :], lim), u_end[None, :])
         else:
-            complete, diverged_at = False, plan.t0 + plan.n * h
+            complete, diverged_at = False, horizon.t0 + horizon.n * h
             message = f"simulation diverged at t = {diverged_at:.4f} s ({why})"
     if not complete:
         message += f"; the {kept} samples before it are kept"
     res = sink.finish(wall, complete, diverged_at, message,
-                      _options(plan, ctrl, scale, engine, params, model_params, inputs.sensing))
+                      _options(horizon, ctrl, scale, engine, params, model_params, inputs.sensing))
     res.final_state = np.asarray(S, float)[:eng.nx].copy() if complete else None
     return res
 
@@ -272,12 +272,12 @@ def _initial(X, nx):
     return X
 
 
-def _options(plan, ctrl, scale, engine, params, model_params, sensing):
+def _options(horizon, ctrl, scale, engine, params, model_params, sensing):
     """The record of a run's options (``metrics.json["options"]``)."""
-    timing = plan.describe()
-    options = {"controller": ctrl.name, "gains": ctrl.describe(), "duration": plan.duration, "mismatch": None,
-               "disturbance": scale, "h": plan.h, "mode": plan.mode, "control_rate": timing["control_rate"],
-               "output_rate": plan.output_rate, "engine": engine, "trajectory": timing["trajectory"],
+    timing = horizon.describe()
+    options = {"controller": ctrl.name, "gains": ctrl.describe(), "duration": horizon.duration, "mismatch": None,
+               "disturbance": scale, "h": horizon.h, "mode": horizon.mode, "control_rate": timing["control_rate"],
+               "output_rate": horizon.output_rate, "engine": engine, "trajectory": timing["trajectory"],
                "params": params.as_dict(), "model_params": model_params.as_dict()}
     if sensing is not None:
         options["sensing"] = sensing.describe()
@@ -303,7 +303,7 @@ def simulate(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *
         ``f(t) -> (N, 3)`` torques (N m) for an array of stage times.
     gains : mapping, optional
         Gain and option overrides of the controller, e.g. ``{"Kp": 200}``,
-        ``{"switching": "arctan"}``, ``{"eta": 0.0}`` (see :mod:`deltactl.controllers`).
+        ``{"switching": "arctan"}``, ``{"eta": 0.0}`` (see :mod:`deltactl.control.controllers`).
     params : Params, optional
         The robot (default: the paper's).
     model_params : Params, optional
@@ -321,7 +321,7 @@ def simulate(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *
         ``mapaccum`` over the compiled blocks, or the Python reference loop.
     robot : Delta, optional
         An already loaded robot for ``params``.
-    sensing : deltactl.sensing.Sensing, optional
+    sensing : deltactl.control.sensing.Sensing, optional
         Encoder, angle noise, velocity filter and delay (sampled mode; default ideal).
 
     Returns
@@ -336,7 +336,7 @@ def simulate(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *
         If the state becomes non-finite or leaves the workspace; ``.result`` keeps the
         samples computed before.
     """
-    from .robot import Delta
+    from deltactl.model.delta import Delta
 
     if robot is None:
         params = params if params is not None else Params.paper()
@@ -348,9 +348,9 @@ def simulate(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *
     ctrl = make_controller(controller, gains)
     if model_params is None:
         model_params = robot.params.scaled(mismatch)
-    plan = Plan(robot, duration=duration, trajectory=trajectory, h=h, mode=mode, control_rate=control_rate,
+    horizon = Horizon(robot, duration=duration, trajectory=trajectory, h=h, mode=mode, control_rate=control_rate,
                 output_rate=output_rate)
-    res = run_plan(plan, ctrl, model_params, disturbance=disturbance, engine=engine, sensing=sensing)
+    res = run_horizon(horizon, ctrl, model_params, disturbance=disturbance, engine=engine, sensing=sensing)
     res.options["mismatch"] = mismatch
     if not res.complete:
         raise SimulationDiverged(res.message, res)

@@ -1,4 +1,4 @@
-"""The engines that run a closed loop over one chunk of a plan: one per (mode, engine).
+"""The engines that run a closed loop over one chunk of a horizon: one per (mode, engine).
 
 Every engine has the same small interface.  ``initial(X0, ...)`` makes its loop state
 ``S`` from the closed-loop state ``X0``; ``run(S, chunk, inputs)`` returns the loop state
@@ -8,7 +8,7 @@ applies it saturated at the torque limit, :func:`applied`).
 
 - ``compiled``: CasADi ``mapaccum`` over the generated ``block_*`` / ``step_*``
   (continuous) or ``control_*`` + ``plant_block`` / ``plant_step`` (sampled), evaluated on
-  the numpy buffers directly (:class:`~deltactl.library.BufferedFunction`): no Python
+  the numpy buffers directly (:class:`~deltactl.model.library.BufferedFunction`): no Python
   per step and no conversion of the inputs.
 - ``python``: a Python loop over the same compiled single steps, the reference
   implementation of the chaining (it checks that the composed loops wire the stage
@@ -16,7 +16,7 @@ applies it saturated at the torque limit, :func:`applied`).
   the physics or of the laws).
 
 The sampled loop's sensing and timing (encoder, noise, velocity filter, delay) are
-those of :class:`deltactl.sensing.Sensing`; with ideal sensing the loop state is the
+those of :class:`deltactl.control.sensing.Sensing`; with ideal sensing the loop state is the
 closed-loop state itself.
 """
 
@@ -25,7 +25,7 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
-from .contract import BLOCK_STEPS, PARAM_NAMES, REFERENCE_SIZE, state_size
+from deltactl.contract import BLOCK_STEPS, PARAM_NAMES, REFERENCE_SIZE, state_size
 
 __all__ = ["ENGINES", "make_engine", "Inputs", "applied"]
 
@@ -42,7 +42,7 @@ class Inputs:
         The robot's and the controllers' parameter vectors, and the gain vector.
     limit : float
         The plant's torque limit (N m, may be ``inf``).
-    sensing : deltactl.sensing.Sensing or None
+    sensing : deltactl.control.sensing.Sensing or None
         Sampled mode only; None is ideal.
     resolution, pole : float
         The encoder's joint resolution (rad, 0 for exact angles) and the velocity filter's pole.
@@ -148,10 +148,10 @@ def _in_pieces(loop_for, m, x0, mapped, shared):
 
 
 class _Engine:
-    """Common set-up: the library, the controller's name and the plan's sample structure."""
+    """Common set-up: the library, the controller's name and the horizon's sample structure."""
 
-    def __init__(self, lib, controller, plan):
-        self.lib, self.controller, self.plan = lib, controller, plan
+    def __init__(self, lib, controller, horizon):
+        self.lib, self.controller, self.horizon = lib, controller, horizon
         self.nx = state_size(controller)
 
     def initial(self, X0, ref0, inputs):
@@ -163,10 +163,10 @@ class ContinuousCompiled(_Engine):
     """The law inside the ODE; chunks run as buffered calls of the chained blocks (:func:`_in_pieces`)."""
 
     def _loop(self, m):
-        k = self.plan.k_out
+        k = self.horizon.k_out
 
         def build():
-            from .library import BufferedFunction
+            from deltactl.model.library import BufferedFunction
 
             f = _chain_steps(self.lib, self.controller, k)
             return BufferedFunction(_over_samples(f, m, {5, 6, 7, 8, 9}))
@@ -174,9 +174,9 @@ class ContinuousCompiled(_Engine):
         return self.lib.cached(("continuous", self.controller, k, m), build)
 
     def run(self, S, chunk, d, inputs):
-        k, ref = self.plan.k_out, chunk.ref
+        k, ref = self.horizon.k_out, chunk.ref
         mapped = [(ref[:, :-1], 2 * k), (ref[:, 2 * k::2 * k], 1), (d[:, :-1], 2 * k), (d[:, 2 * k::2 * k], 1)]
-        shared = [inputs.p, inputs.p_hat, inputs.gains, np.array([self.plan.h]), np.array([inputs.limit])]
+        shared = [inputs.p, inputs.p_hat, inputs.gains, np.array([self.horizon.h]), np.array([inputs.limit])]
         Xs, us = _in_pieces(self._loop, chunk.samples, S, mapped, shared)
         return Xs[:, -1], Xs.T, us.T
 
@@ -185,7 +185,7 @@ class ContinuousPython(_Engine):
     """The law inside the ODE; a Python loop over the compiled single steps (reference)."""
 
     def run(self, S, chunk, d, inputs):
-        step, k, h = self.lib[f"step_{self.controller}"], self.plan.k_out, self.plan.h
+        step, k, h = self.lib[f"step_{self.controller}"], self.horizon.k_out, self.horizon.h
         Xs, us = np.empty((chunk.samples, self.nx)), np.empty((chunk.samples, 3))
         X = S
         for j in range(chunk.samples * k):
@@ -201,8 +201,8 @@ class ContinuousPython(_Engine):
 class _Sampled(_Engine):
     """The loop state of the sampled mode: ``S = [X, theta_m(prev), v, queue (3 delay)]`` with sensing."""
 
-    def __init__(self, lib, controller, plan, sensing=None):
-        super().__init__(lib, controller, plan)
+    def __init__(self, lib, controller, horizon, sensing=None):
+        super().__init__(lib, controller, horizon)
         self.sensing = sensing
         self.measured = bool(sensing is not None and sensing.measured)
         self.delay = sensing.delay if sensing is not None else 0
@@ -210,7 +210,7 @@ class _Sampled(_Engine):
     @property
     def period_s(self):
         """The control period (s)."""
-        return self.plan.n_sub * self.plan.h
+        return self.horizon.n_sub * self.horizon.h
 
     def initial(self, X0, ref0, inputs):
         parts = [np.asarray(X0, float)]
@@ -226,7 +226,7 @@ class _Sampled(_Engine):
         """The angle noise of a chunk's periods (3, periods), or None without measurement."""
         if not self.measured:
             return None
-        k, n_sub = self.plan.k_out, self.plan.n_sub  # chunks hold whole periods (Plan.unit)
+        k, n_sub = self.horizon.k_out, self.horizon.n_sub  # chunks hold whole periods (Horizon.unit)
         return self.sensing.noise_for(chunk.first * k // n_sub, chunk.samples * k // n_sub)
 
 
@@ -287,10 +287,10 @@ class SampledCompiled(_Sampled):
     """
 
     def _loop(self, periods, every_step):
-        n_sub, measured, delay = self.plan.n_sub, self.measured, self.delay
+        n_sub, measured, delay = self.horizon.n_sub, self.measured, self.delay
 
         def build():
-            from .library import BufferedFunction
+            from deltactl.model.library import BufferedFunction
 
             f = _period(self.lib, self.controller, n_sub, every_step, measured, delay)
             first_shared = 5 if measured else 4
@@ -300,15 +300,15 @@ class SampledCompiled(_Sampled):
         return self.lib.cached(("sampled", self.controller, n_sub, periods, every_step, measured, delay), build)
 
     def run(self, S, chunk, d, inputs):
-        plan = self.plan
-        n_sub, k = plan.n_sub, plan.k_out
+        horizon = self.horizon
+        n_sub, k = horizon.n_sub, horizon.k_out
         periods = chunk.samples * k // n_sub
         step2 = 2 * n_sub
         every_step = k % n_sub != 0
         mapped = [(chunk.ref[:, 0:-1:step2 // chunk.stride], 1), (d[:, :-1], step2), (d[:, step2::step2], 1)]
         if self.measured:
             mapped.append((self.noise(chunk), 1))
-        shared = [inputs.p, inputs.p_hat, inputs.gains, np.array([plan.h]), np.array([inputs.limit])]
+        shared = [inputs.p, inputs.p_hat, inputs.gains, np.array([horizon.h]), np.array([inputs.limit])]
         if self.measured:
             shared.append(np.array([inputs.resolution, inputs.pole]))
         out = _in_pieces(lambda n: self._loop(n, every_step), periods, S, mapped, shared)
@@ -336,9 +336,9 @@ class SampledPython(_Sampled):
         return np.concatenate([th_m, v, S[6:nx]]), [th_m, v]
 
     def run(self, S, chunk, d, inputs):
-        plan, nx = self.plan, self.nx
+        horizon, nx = self.horizon, self.nx
         ctrl, plant = self.lib[f"control_{self.controller}"], self.lib["plant_step"]
-        n_sub, k, h = plan.n_sub, plan.k_out, plan.h
+        n_sub, k, h = horizon.n_sub, horizon.k_out, horizon.h
         noise = self.noise(chunk)
         Xs, us = np.empty((chunk.samples, nx)), np.empty((chunk.samples, 3))
         S = np.asarray(S, float).copy()
@@ -368,7 +368,7 @@ ENGINES = {("continuous", "compiled"): ContinuousCompiled, ("continuous", "pytho
            ("sampled", "compiled"): SampledCompiled, ("sampled", "python"): SampledPython}
 
 
-def make_engine(lib, controller, plan, engine, sensing=None):
+def make_engine(lib, controller, horizon, engine, sensing=None):
     """The engine for ``plan.mode`` and ``engine`` ("compiled" or "python"); ``sensing`` in sampled mode."""
-    cls = ENGINES[(plan.mode, engine)]
-    return cls(lib, controller, plan, sensing) if plan.mode == "sampled" else cls(lib, controller, plan)
+    cls = ENGINES[(horizon.mode, engine)]
+    return cls(lib, controller, horizon, sensing) if horizon.mode == "sampled" else cls(lib, controller, horizon)

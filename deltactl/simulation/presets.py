@@ -14,11 +14,16 @@ values the source does not publish are estimates, marked in :data:`ESTIMATES`.
 import dataclasses
 import math
 
-from .params import Params
-from .sensing import Sensing
-from .trajectory import PaperCircle
+from deltactl.control.sensing import Sensing
+from deltactl.model.params import Params
+from deltactl.model.robots import ESTIMATES
+from deltactl.simulation.trajectories import PaperCircle
+from deltactl.validation import choice
 
 __all__ = ["Preset", "PRESETS", "preset", "industrial_params", "ESTIMATES"]
+
+#: The industrial robot: :meth:`Params.industrial` (kept here for the study tasks that name it).
+industrial_params = Params.industrial
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,7 +37,7 @@ class Preset:
         The robot.
     model_params : callable
         ``model_params(params, mismatch) -> Params``: the controllers' model of a robot.
-    trajectory : deltactl.trajectory.Trajectory
+    trajectory : deltactl.simulation.trajectories.Trajectory
         The task.
     disturbance_scale : float
         Scale of the paper's joint disturbance ``[sin 20t, cos 20t, sin 20t]`` N m.
@@ -60,41 +65,6 @@ class Preset:
 def _scaled_model(params, mismatch):
     """The paper's mismatch: masses and inertias x ``mismatch``; drive and friction as the robot's."""
     return params.scaled(mismatch)
-
-
-#: The industrial preset's values that the source does not publish: our estimates and why.
-ESTIMATES = {
-    "rotor_inertia": "motor rotor 1.5e-4 kg m^2 (a 1 kW-class servo motor) added to the published "
-                     "gearbox inertia 2.07e-4 kg m^2 at the motor",
-    "coulomb_friction": "6 N m at the joint: about 0.1 N m at the motor through the 55:1 gearbox, "
-                        "a few per cent of such a drive's rated torque",
-    "damping": "2 N m s/rad at the joint (viscous losses of gearbox and bearings)",
-    "torque_limit": "400 N m at the joint: a peak motor torque of about 8 N m x 55 x 0.9 efficiency",
-    "encoder_counts": "2^20 counts per motor revolution (a 20-bit absolute encoder)",
-    "control": "2 kHz control with one period of delay between measurement and torque",
-    "noise": "one encoder count of angle noise (standard deviation) before quantisation",
-}
-
-
-def industrial_params():
-    """The Autonox24 RL5-1450-6kg (3-DoF variant), from its published geometry, masses and drive.
-
-    - Geometry: base radius 0.330 m (the circumscribed circle of the base triangle, taken as
-      the shoulder radius), upper arm 0.420 m, forearm 1.055 m, platform radius 0.125 m.
-    - Upper arm: 3.696 kg with its centre of mass 0.2463 m out along the arm; deltactl's arm
-      keeps its centre at L1/2, so ``m1`` is the gravity-equivalent mass 3.696 x 0.2463 / 0.21
-      = 4.335 kg (the 0.027 m sideways offset of the centre, a 6 degree phase of the arm's
-      gravity torque, is left out); ``I1`` = 0.208218 kg m^2 about the shoulder (the file's
-      total before its parallel-axis subtractions).
-    - Forearm: two bars of 0.525 kg, each 0.043009 kg m^2 about its centre: ``m2`` = 1.05 kg,
-      ``I2`` = 0.086018 kg m^2; platform 2.916 kg.
-    - Drive: gear ratio 55; rotor inertia, friction and torque limit are estimates
-      (:data:`ESTIMATES`).
-    """
-    return Params(L1=0.420, L2=1.055, R=0.330, r=0.125, m1=3.696 * 0.2463 / 0.21, m2=2 * 0.525, mP=2.916,
-                  I1=0.208218, I2=2 * 0.043009, g=9.81, damping=2.0, gear_ratio=55.0,
-                  rotor_inertia=2.07e-4 + 1.5e-4, coulomb_friction=6.0, coulomb_velocity=0.01, payload=0.0,
-                  torque_limit=400.0)
 
 
 def _industrial_model(params, mismatch):
@@ -136,6 +106,4 @@ PRESETS = {
 
 def preset(name):
     """The :class:`Preset` called ``name`` (one-line error listing the choices otherwise)."""
-    from .validation import choice
-
     return PRESETS[choice(name, "robot", tuple(PRESETS))]

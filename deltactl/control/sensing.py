@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from .validation import integer, nonnegative, positive
+from deltactl.validation import integer, nonnegative, positive
 
 __all__ = ["Sensing"]
 

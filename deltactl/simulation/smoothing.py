@@ -1,5 +1,5 @@
 """The smoothing spline of a sampled platform path: natural cubic splines with their end accelerations,
-the smoothing chosen by generalised cross-validation (used by :mod:`deltactl.trajectory_file`)."""
+the smoothing chosen by generalised cross-validation (used by :mod:`deltactl.simulation.trajectory_csv`)."""
 
 import numpy as np
 

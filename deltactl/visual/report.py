@@ -17,11 +17,11 @@ the file that marks it; the first kind whose marker exists builds the page:
   (:func:`markdown_html`) and ``summary.png``;
 - ``plan.json`` (``deltactl plan``): its figures of merit as a table, ``figure.png`` and the
   animation of the planned motion.
-- ``identified.json`` (``deltactl identify``, registered by :mod:`deltactl.identification.report`):
+- ``identified.json`` (``deltactl identify``, registered by :mod:`deltactl.identification.output`):
   ``identified.md`` rendered and ``figure.png``.
 
 The animation is ``DIR/animation.gif`` when it exists and is newer than the results
-it shows, otherwise made there first (:func:`deltactl.animation.animate`, 30 frames
+it shows, otherwise made there first (:func:`deltactl.visual.animation.animate`, 30 frames
 per second, real time).
 """
 
@@ -30,11 +30,11 @@ import html
 import re
 from pathlib import Path
 
-from . import __version__
-from .contract import METRIC_KEYS
-from .errors import InvalidInput
-from .fileio import atomic_write
-from .visual_io import LABELS, read_json
+from deltactl._version import __version__
+from deltactl.contract import METRIC_KEYS
+from deltactl.errors import InvalidInput
+from deltactl.fileio import atomic_write
+from deltactl.visual.runs import LABELS, read_json
 
 __all__ = ["write_report", "kind", "KINDS", "markdown_html"]
 
@@ -136,7 +136,7 @@ def _sweep(folder, animation):
 @kind("plan", "plan.json")
 def _plan(folder, animation):
     rec = read_json(folder / "plan.json")
-    sections = [_section("Plan", _kv_table(rec)),
+    sections = [_section("Horizon", _kv_table(rec)),
                 _section("Figure", _image(folder / "figure.png", "The planned motion"))]
     if animation:
         sections.insert(1, _section("Animation", _animation(folder)))
@@ -248,7 +248,7 @@ def _animation(folder):
     sources = [f for pattern in ("*.json", "trajectory.csv", "*/trajectory.csv", "*/metrics.json")
                for f in folder.glob(pattern)]
     if not gif.is_file() or gif.stat().st_mtime < max((f.stat().st_mtime for f in sources), default=0):
-        from .animation import animate
+        from deltactl.visual.animation import animate
 
         try:
             animate(folder)
@@ -386,5 +386,3 @@ def _page(title, kind_name, folder, sections):
 </html>
 """
 
-
-from .identification import report as _identification_report  # noqa: E402, F401  (registers its kind)

@@ -10,13 +10,11 @@ import dataclasses
 
 import numpy as np
 
-from .errors import InvalidInput
+from deltactl.errors import InvalidInput
+from deltactl.model.delta import SINGULARITY_THRESHOLD
 
 __all__ = ["JointReference", "joint_reference", "SINGULARITY_THRESHOLD"]
 
-#: Refuse a trajectory where either singularity measure of
-#: :meth:`deltactl.Delta.singularity_measures` drops below this (both lie in [0, 1]).
-SINGULARITY_THRESHOLD = 0.05
 
 
 @dataclasses.dataclass

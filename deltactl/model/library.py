@@ -33,9 +33,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ._sources import source_hash
-from .contract import contract_mismatch
-from .errors import GeneratedCodeError, InvalidInput
+from deltactl._sources import source_hash
+from deltactl.contract import contract_mismatch
+from deltactl.errors import GeneratedCodeError, InvalidInput
 
 __all__ = ["Library", "load_library", "model_function", "build_shared_library", "BufferedFunction", "CFLAGS",
            "GeneratedCodeError"]
@@ -54,15 +54,15 @@ def _sha256(path):
 def _locate():
     """(generated dir, derive dir or None) for a checkout or an installed package."""
     env = os.environ.get("DELTACTL_GENERATED_DIR")
-    here = Path(__file__).resolve().parent
+    package = Path(__file__).resolve().parents[1]  # deltactl/, which holds generated/ when installed
     if env:
         gen = Path(env)
         derive = gen.parent / "derive"
         return gen, derive if derive.is_dir() else None
-    top = here.parent
+    top = package.parent
     if (top / "derive").is_dir() and (top / "generated").exists():
         return top / "generated", top / "derive"
-    return here / "generated", None
+    return package / "generated", None
 
 
 def _cache_dir():
@@ -343,7 +343,7 @@ class _Batched:
     """``name`` over ``n`` columns: whole batches through ``name_batch``, the rest one by one."""
 
     def __init__(self, lib, name, n):
-        from .contract import BATCH
+        from deltactl.contract import BATCH
 
         f = lib[name]
         self.shared = {i for i in range(f.n_in()) if f.name_in(i) in SHARED_INPUTS}

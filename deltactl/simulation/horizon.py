@@ -1,6 +1,6 @@
-"""``Plan``: what every run over one trajectory and horizon shares, built once and reused.
+"""``Horizon``: what every run over one trajectory and duration shares, built once and reused.
 
-A plan fixes the robot's geometry, the trajectory, the RK4 step, the horizon, the
+A horizon fixes the robot's geometry, the trajectory, the RK4 step, the duration, the
 controller mode and the sample rates; it checks the whole reference against the
 workspace and the singularities before any run, and hands the engines the
 reference and the disturbance chunk by chunk at the RK4 stage times ``j h / 2``.
@@ -14,20 +14,21 @@ import math
 
 import numpy as np
 
-from .contract import paper_disturbance
-from .errors import InvalidInput, InvalidType
-from .reference import joint_reference
-from .trajectory import as_trajectory
-from .validation import choice, positive, real
+from deltactl.contract import paper_disturbance
+from deltactl.errors import InvalidInput, InvalidType
+from deltactl.model.delta import Delta
+from deltactl.simulation.joint_reference import joint_reference
+from deltactl.simulation.trajectories import as_trajectory
+from deltactl.validation import choice, positive, real
 
-__all__ = ["Plan", "Chunk", "MODES", "CHUNK_STEPS", "CACHE_STAGES", "MAX_STEPS"]
+__all__ = ["Horizon", "Chunk", "MODES", "CHUNK_STEPS", "CACHE_STAGES", "MAX_STEPS"]
 
 MODES = ("continuous", "sampled")
 #: RK4 steps per chunk (about, rounded to whole output samples and control periods).
 CHUNK_STEPS = 20000
-#: A plan keeps its reference in memory when it has at most this many stage times.
+#: A horizon keeps its reference in memory when it has at most this many stage times.
 CACHE_STAGES = 400_001
-#: Largest number of RK4 steps a plan counts exactly (float64 integers).
+#: Largest number of RK4 steps a horizon counts exactly (float64 integers).
 MAX_STEPS = 2 ** 53
 
 
@@ -77,7 +78,7 @@ class Chunk:
         return self.ref[:, np.asarray(half_steps) // self.stride]
 
 
-class Plan:
+class Horizon:
     """The reference, timing and mode shared by runs over one trajectory and horizon.
 
     Build it once and :meth:`run` it for many controllers, models, disturbances or
@@ -99,8 +100,8 @@ class Plan:
     control_rate, output_rate : float
         Control rate in sampled mode and rate of the output samples (Hz).
     t0 : float
-        Time of the plan's first sample (s): a plan can continue another at its end (see
-        :func:`deltactl.simulation.run_plan`'s ``initial``).
+        Time of the horizon's first sample (s): a horizon can continue another at its end (see
+        :func:`deltactl.simulation.runner.run_horizon`'s ``initial``).
 
     Raises
     ------
@@ -111,8 +112,6 @@ class Plan:
 
     def __init__(self, robot, duration=2.0, trajectory=None, h=1e-4, mode="continuous",
                  control_rate=1000.0, output_rate=1000.0, t0=0.0):
-        from .robot import Delta
-
         if not isinstance(robot, Delta):
             raise InvalidType("robot must be a deltactl.Delta")
         self.robot, self.mode = robot, choice(mode, "mode", MODES)
@@ -210,14 +209,8 @@ class Plan:
             raise InvalidInput("disturbance(t) must return finite torques of shape (N, 3)")
         return np.asfortranarray(d.T)
 
-    def run(self, controller, model_params, disturbance=True, params=None, engine="compiled"):
-        """Run one closed loop over this plan; see :func:`deltactl.simulation.run_plan`."""
-        from .simulation import run_plan
-
-        return run_plan(self, controller, model_params, disturbance=disturbance, params=params, engine=engine)
-
     def describe(self):
-        """The plan's options, for the record of a run."""
+        """The horizon's options, for the record of a run."""
         return {"duration": self.duration, "h": self.h, "mode": self.mode,
                 "control_rate": self.control_rate if self.mode == "sampled" else None,
                 "output_rate": self.output_rate, "trajectory": self.trajectory.describe()}

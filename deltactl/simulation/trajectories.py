@@ -1,16 +1,16 @@
 """Desired platform trajectories: ``traj(t) -> (x, dx, ddx)``, each (N, 3), in m, m/s, m/s^2.
 
 The joint reference they imply is computed (and checked against the workspace
-and the singularities) by :func:`deltactl.reference.joint_reference`.
+and the singularities) by :func:`deltactl.simulation.joint_reference.joint_reference`.
 """
 
 import numpy as np
 
-from .contract import paper_circle
-from .errors import InvalidInput, InvalidType
-from .validation import positive, real
+from deltactl.contract import paper_circle
+from deltactl.errors import InvalidInput, InvalidType
+from deltactl.validation import positive, real
 
-__all__ = ["Trajectory", "PaperCircle", "CallableTrajectory", "CsvTrajectory", "as_trajectory"]
+__all__ = ["Trajectory", "PaperCircle", "CallableTrajectory", "as_trajectory"]
 
 
 class Trajectory:
@@ -90,5 +90,3 @@ def as_trajectory(traj):
         return traj
     return CallableTrajectory(traj)
 
-
-from .trajectory_file import CsvTrajectory  # noqa: E402  (the CSV trajectory has its own module)

@@ -42,9 +42,10 @@ from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d import proj3d
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-from .errors import InvalidInput
-from .robot import Delta
-from .visual_io import GIF_MAX_FPS, LABELS, Run, find_runs, read_run, write_frames
+from deltactl.errors import InvalidInput
+from deltactl.model.delta import Delta
+from deltactl.visual.frames import GIF_MAX_FPS, write_frames
+from deltactl.visual.runs import LABELS, Run, find_runs, read_run
 
 __all__ = ["Run", "read_run", "find_runs", "frame_times", "robot_geometry", "Renderer", "animate",
            "AnimationInfo", "ROD_SPACING", "COLOURS", "LABELS", "FORMATS"]

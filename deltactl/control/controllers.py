@@ -26,9 +26,9 @@ import math
 
 import numpy as np
 
-from .contract import GAINS
-from .errors import InvalidInput, InvalidType
-from .validation import choice, finite_vector3, nonnegative, positive
+from deltactl.contract import GAINS
+from deltactl.errors import InvalidInput, InvalidType
+from deltactl.validation import choice, finite_vector3, nonnegative, positive
 
 __all__ = ["CTC", "SMC", "NNSMC", "PD", "ACTC", "CONTROLLERS", "PAPER_CONTROLLERS", "LABELS", "make_controller",
            "DEFAULT_ARCTAN_C", "MAX_H_LAMBDA"]
@@ -71,7 +71,7 @@ class _Controller:
 
     def initial_state(self, model_params):
         """The controller's own state at t = 0 (after theta and dtheta in ``X``): zeros by default."""
-        from .contract import state_size
+        from deltactl.contract import state_size
 
         return np.zeros(state_size(self.name) - 6)
 
@@ -265,7 +265,7 @@ class ACTC(_Controller):
     name = "actc"
 
     def __post_init__(self):
-        from .contract import REGRESSOR_NAMES
+        from deltactl.contract import REGRESSOR_NAMES
 
         n = len(REGRESSOR_NAMES)
         self.Lambda = finite_vector3(self.Lambda, "gain Lambda", positive_entries=True)
@@ -278,7 +278,7 @@ class ACTC(_Controller):
             self.adapt_limit = math.inf if inf else positive(self.adapt_limit, "gain adapt_limit")
 
     def initial_state(self, model_params):
-        from .contract import regressor_values
+        from deltactl.contract import regressor_values
 
         return regressor_values(model_params)
 
@@ -289,7 +289,7 @@ class ACTC(_Controller):
         return np.where(np.arange(len(pi0)) < 5, self.min_fraction * pi0, 0.0)
 
     def gain_blocks(self, model_params=None):
-        from .params import Params
+        from deltactl.model.params import Params
 
         model = model_params if model_params is not None else Params.paper()
         limit = model.torque_limit if self.adapt_limit is None else self.adapt_limit
@@ -297,7 +297,7 @@ class ACTC(_Controller):
                 "adapt_limit": limit}
 
     def gains_for(self, model_params):
-        from .contract import GAINS
+        from deltactl.contract import GAINS
 
         blocks = self.gain_blocks(model_params)
         return np.concatenate([np.atleast_1d(np.asarray(blocks[b], float)) for b, _ in GAINS[self.name]])

@@ -1,4 +1,4 @@
-"""Figures of a run (the paper's Figs. 3-5), of a comparison and of a sweep, as PNG files.
+"""Figures of a run (the paper's Figs. 3-5) and of a comparison, as PNG files; the shared style.
 
 Figures are :class:`matplotlib.figure.Figure` objects with an Agg canvas of their own:
 this module never imports :mod:`matplotlib.pyplot` nor changes the process's backend.
@@ -22,19 +22,20 @@ from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 from matplotlib.transforms import offset_copy
 
-from .controllers import LABELS
-from .fileio import atomic_write
+from deltactl.control.controllers import LABELS
+from deltactl.fileio import atomic_write
 
-__all__ = ["LABELS", "label", "envelope", "plot_run", "plot_comparison", "plot_sweep"]
+__all__ = ["LABELS", "label", "envelope", "plot_run", "plot_comparison", "DPI", "LEGEND", "save",
+           "yaxis", "curves", "stack"]
 
-#: Display names of the controllers; any other name is shown as it is.
 DPI = 110  #: pixels per inch of every figure written
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 _SUB = "₁₂₃"
 _LONG = 50_000  # paths of more samples are drawn through _first_visits
 _BAND = 8  # time curves of this many samples per pixel column or more are drawn as min-max bands
-_LEGEND = {"frameon": False, "fontsize": 9, "handlelength": 1.6, "columnspacing": 1.2, "borderaxespad": 0.2}
+#: Legend style shared by every figure.
+LEGEND = {"frameon": False, "fontsize": 9, "handlelength": 1.6, "columnspacing": 1.2, "borderaxespad": 0.2}
 
 
 def label(name):
@@ -107,7 +108,7 @@ def _log_scale(ax):
     ax.yaxis.set_minor_locator(ticker.NullLocator())  # a decade's eight minor ticks cost ~5 ms
 
 
-def _save(fig, path):
+def save(fig, path):
     """Render ``fig`` and write it to ``path`` as an RGB PNG, atomically.
 
     Encoded here (rows filtered "Up", zlib level 2): half the time of Pillow's, and no larger.
@@ -153,7 +154,7 @@ def _trace(ax, t, y, color, lw, zorder=2, log=False):
                     edgecolor=color, linewidth=lw, zorder=zorder)
 
 
-def _curves(ax, t, y, names, lw):
+def curves(ax, t, y, names, lw):
     """Draw the columns of ``y`` against ``t`` in colours C0, C1, ... and name them above ``ax``."""
     for i in range(len(names)):
         _trace(ax, t, y[:, i], f"C{i}", lw)
@@ -164,7 +165,7 @@ def _curves(ax, t, y, names, lw):
         xy, offset = (0, 0), (-14, 0)  # the next one left of this one
 
 
-def _yaxis(ax, text, unit, log=False):
+def yaxis(ax, text, unit, log=False):
     """Scale the y axis and label it ``text (unit)``.
 
     ``log``: log scale if the positive values span a decade or more; else linear, values < 0.01 or
@@ -192,7 +193,7 @@ def _yaxis(ax, text, unit, log=False):
     ax.yaxis.set_label_coords(-pad / ax.bbox.width, 0.5)
 
 
-def _stack(bottom, above):
+def stack(bottom, above):
     """Axes ``above`` share ``bottom``'s x: draw only their vertical grid, not their x axes (ticks are costly)."""
     lo, hi = bottom.get_xlim()
     locs = [v for v in bottom.xaxis.get_major_locator().tick_values(lo, hi) if lo <= v <= hi]
@@ -222,7 +223,7 @@ def _path_panel(ax, res):
     ax.tick_params(labelsize=8, pad=0)
     # title and legend at the top of the column: the axes itself shrinks to its box's square
     cell, fig = ax.get_position(original=True), ax.figure
-    ax.legend(loc="upper left", bbox_to_anchor=(cell.x0, cell.y1), bbox_transform=fig.transFigure, **_LEGEND)
+    ax.legend(loc="upper left", bbox_to_anchor=(cell.x0, cell.y1), bbox_transform=fig.transFigure, **LEGEND)
     fig.text(cell.x0, cell.y1, "(a) platform path", fontsize=mpl.rcParams["axes.titlesize"], va="baseline",
              transform=offset_copy(fig.transFigure, fig, y=mpl.rcParams["axes.titlepad"], units="points"))
 
@@ -255,21 +256,21 @@ def plot_run(res, path, title=None):
     ax1 = fig.add_subplot(gs[0, 1])
     ax2, ax3 = (fig.add_subplot(gs[i, 1], sharex=ax1) for i in (1, 2))
     t = np.asarray(res.t, float)
-    _curves(ax1, t, np.asarray(res.theta) - np.asarray(res.theta_d), [f"θ{s} − θ_d{s}" for s in _SUB], 0.9)
-    _curves(ax2, t, np.asarray(res.x) - np.asarray(res.x_d), [f"{c} − {c}_d" for c in "xyz"], 0.9)
-    _curves(ax3, t, np.asarray(res.u), [f"u{s}" for s in _SUB], 0.7)
+    curves(ax1, t, np.asarray(res.theta) - np.asarray(res.theta_d), [f"θ{s} − θ_d{s}" for s in _SUB], 0.9)
+    curves(ax2, t, np.asarray(res.x) - np.asarray(res.x_d), [f"{c} − {c}_d" for c in "xyz"], 0.9)
+    curves(ax3, t, np.asarray(res.u), [f"u{s}" for s in _SUB], 0.7)
     ax1.locator_params(axis="x", nbins=5)
     for ax, text, unit in ((ax1, "joint error", "rad"), (ax2, "platform error", "m"), (ax3, "torque", "N m")):
         ax.margins(x=0.0)
         ax.locator_params(axis="y", nbins=5)
-        _yaxis(ax, text, unit)
+        yaxis(ax, text, unit)
         ax.grid(alpha=0.3)
-    _stack(ax3, (ax1, ax2))
+    stack(ax3, (ax1, ax2))
     ax1.set_title("(b) tracking errors", loc="left", y=1.0)  # an explicit y skips a layout pass
     ax3.set_title("(c) control torques", loc="left", y=1.0)
     ax3.set_xlabel("t (s)")
     fig.suptitle(title or _title(res), fontsize=13, y=0.975)
-    _save(fig, path)
+    save(fig, path)
     return fig
 
 
@@ -306,95 +307,12 @@ def plot_comparison(results, path):
     for ax, text, unit in zip(axes, ("|θ − θ_d|", "|x − x_d|", "torque u₁"), ("rad", "m", "N m")):
         ax.margins(x=0.0)
         ax.grid(alpha=0.3)
-        _yaxis(ax, text, unit, log=ax is not axes[2])
-    _stack(axes[2], axes[:2])
+        yaxis(ax, text, unit, log=ax is not axes[2])
+    stack(axes[2], axes[:2])
     axes[2].set_xlabel("t (s)")
     handles = [Line2D([], [], lw=1.5, color=f"C{k}", label=label(name)) for k, name in enumerate(results)]
     fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.54, 0.945), ncol=max(len(handles), 1),
-               **{**_LEGEND, "fontsize": 10})
+               **{**LEGEND, "fontsize": 10})
     fig.suptitle("Controller comparison", fontsize=13, y=0.985)
-    _save(fig, path)
-    return fig
-
-
-def _sweep_boxes(ax, table, controllers, key, text, unit, title):
-    """Boxplots of ``key`` (``text``, in ``unit``) per controller over the runs that did not diverge."""
-    div = np.asarray(table["diverged"], bool)
-    sels = [np.asarray(table["controller"]) == c for c in controllers]
-    data = [d[np.isfinite(d) & (d > 0)] for d in (np.asarray(table[key], float)[s & ~div] for s in sels)]
-    if any(len(d) for d in data):
-        bp = ax.boxplot([d if len(d) else [np.nan] for d in data], whis=(5, 95), patch_artist=True,
-                        flierprops={"markersize": 2}, medianprops={"color": "k"})
-        for k, box in enumerate(bp["boxes"]):
-            box.set(facecolor=mpl.colors.to_rgba(f"C{k}", 0.3), edgecolor=f"C{k}")
-    _yaxis(ax, text, unit, log=True)
-    ax.set_xticks(range(1, len(controllers) + 1),
-                  [f"{label(c)}\n({int((s & div).sum())} diverged)" for c, s in zip(controllers, sels)])
-    ax.set_title(title + ", whiskers 5–95 %", loc="left", y=1.0)
-    ax.grid(True, axis="y", alpha=0.3)
-
-
-def _sweep_scatter(ax, table, controllers, x, xlabel, title):
-    """RMS joint error against ``x`` per controller, diverged runs as × at the top; True if any diverged."""
-    y = np.asarray(table["rms_joint_error_rad"], float)
-    ok = ~np.asarray(table["diverged"], bool) & np.isfinite(y) & (y > 0)
-    top = np.max(y[ok]) * 3 if ok.any() else 1.0
-    for k, c in enumerate(controllers):
-        s = np.asarray(table["controller"]) == c
-        ax.scatter(x[s & ok], y[s & ok], s=7, alpha=0.6, color=f"C{k}", linewidths=0)
-        if (s & ~ok).any():
-            ax.scatter(x[s & ~ok], np.full((s & ~ok).sum(), top), marker="x", s=24, color=f"C{k}")
-    _yaxis(ax, "RMS joint error", "rad", log=True)
-    ax.locator_params(axis="x", nbins=6)
-    ax.set_xlabel(xlabel)
-    ax.set_title(title, loc="left", y=1.0)
-    ax.grid(True, alpha=0.3)
-    return bool((~ok).any())
-
-
-def plot_sweep(table, controllers, path):
-    """Write the figure of a Monte-Carlo sweep (2 × 2 panels).
-
-    (a) boxplots of the RMS joint error (rad) and (b) of the peak |torque| (N m) per
-    controller, whiskers at the 5th and 95th percentiles, with each controller's count
-    of diverged runs; (c) RMS joint error against the mean of the model factors and (d)
-    against the disturbance scale, diverged runs marked × at the top.
-
-    Parameters
-    ----------
-    table : dict of str to array
-        Columns as :func:`deltactl.sweep.read_samples` returns them: ``controller``,
-        ``factor_<name>`` (one per scaled parameter), ``disturbance_scale``, the metrics
-        of :data:`deltactl.contract.METRIC_KEYS`, ``diverged`` (bool), ``sample``.
-    controllers : sequence of str
-        Controller names, in drawing order.
-    path : path-like
-        PNG file to write (1320 × 990 pixels), atomically.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The figure written, for inspection.
-    """
-    controllers = list(controllers)
-    fig = FigureCanvasAgg(Figure(figsize=(12, 9), dpi=DPI)).figure
-    axes = fig.subplots(2, 2, gridspec_kw={"left": 0.075, "right": 0.985, "bottom": 0.065, "top": 0.885,
-                                           "wspace": 0.2, "hspace": 0.36}).ravel()
-    _sweep_boxes(axes[0], table, controllers, "rms_joint_error_rad", "RMS joint error", "rad", "(a) RMS joint error")
-    _sweep_boxes(axes[1], table, controllers, "max_abs_torque_Nm", "peak |torque|", "N m", "(b) peak |torque|")
-    factors = [np.asarray(v, float) for k, v in table.items() if k.startswith("factor_")]
-    diverged = _sweep_scatter(axes[2], table, controllers, np.mean(factors, axis=0),
-                              f"mean of the {len(factors)} model factors", "(c) RMS joint error vs model error")
-    _sweep_scatter(axes[3], table, controllers, np.asarray(table["disturbance_scale"], float),
-                   "disturbance scale", "(d) RMS joint error vs disturbance")
-    handles = [Line2D([], [], ls="", marker="s", markersize=7, color=f"C{k}", alpha=0.7, label=label(c))
-               for k, c in enumerate(controllers)]
-    if diverged:
-        handles.append(Line2D([], [], ls="", marker="x", markersize=6, color="0.3",
-                              label="diverged run, drawn at the top of (c) and (d)"))
-    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.945), ncol=max(len(handles), 1),
-               **{**_LEGEND, "fontsize": 10})
-    fig.suptitle(f"Monte-Carlo sweep: {len(np.unique(table['sample']))} samples × {len(controllers)} controllers",
-                 fontsize=13, y=0.975)
-    _save(fig, path)
+    save(fig, path)
     return fig

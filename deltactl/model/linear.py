@@ -26,7 +26,7 @@ def linearization(lib, n=1):
 
     Parameters
     ----------
-    lib : deltactl.library.Library
+    lib : deltactl.model.library.Library
     n : int
         Number of states evaluated per call (``A`` and ``B`` blocks side by side).
 

@@ -101,8 +101,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InvalidInput
-from .params import Params
+from deltactl.errors import InvalidInput
+from deltactl.model.params import Params
 
 __all__ = ["mjcf_xml", "qpos_from_coordinates", "export_mjcf", "home_keyframe", "LEG_ANGLES", "NQ", "NV",
            "HOME"]
@@ -294,9 +294,9 @@ def home_keyframe(robot, x=HOME):
     ------
     InvalidInput
         If the robot cannot close its loops there (out of reach), or the pose is within
-        :data:`deltactl.reference.SINGULARITY_THRESHOLD` of a singularity.
+        :data:`deltactl.model.delta.SINGULARITY_THRESHOLD` of a singularity.
     """
-    from .reference import SINGULARITY_THRESHOLD
+    from deltactl.model.delta import SINGULARITY_THRESHOLD
 
     x = np.asarray(x, float)
     where = f"with the platform at x = ({', '.join(f'{v:g}' for v in x)}) m"
@@ -357,9 +357,9 @@ def export_mjcf(path, params=None, *, home=HOME, force=False):
         or a robot that cannot be exported (see :func:`mjcf_xml`, :func:`home_keyframe`).
         Nothing is written then.
     """
-    from . import __version__
-    from .fileio import atomic_write
-    from .robot import Delta
+    from deltactl._version import __version__
+    from deltactl.fileio import atomic_write
+    from deltactl.model.delta import Delta
 
     p = Params.paper() if params is None else params
     dest = _check_destination(path, force)

@@ -9,9 +9,10 @@ import math
 
 import numpy as np
 
-from .contract import MISMATCH_SCALED, PARAM_NAMES, PARAMETERS, PLANT_FIELDS
-from .errors import InvalidInput, InvalidType
-from .validation import positive, real
+from deltactl.contract import MISMATCH_SCALED, PARAM_NAMES, PARAMETERS, PLANT_FIELDS
+from deltactl.errors import InvalidInput, InvalidType
+from deltactl.model.robots import INDUSTRIAL
+from deltactl.validation import positive, real
 
 __all__ = ["Params", "PARAM_NAMES", "MISMATCH_SCALED"]
 
@@ -47,10 +48,8 @@ class _ParamsMethods:
 
     @classmethod
     def industrial(cls):
-        """A realistic industrial Delta (an Autonox24 RL5-1450): see :func:`deltactl.presets.industrial_params`."""
-        from .presets import industrial_params
-
-        return industrial_params()
+        """A realistic industrial Delta, an Autonox24 RL5-1450 (:data:`deltactl.model.robots.INDUSTRIAL`)."""
+        return cls(**INDUSTRIAL)
 
     def scaled(self, factor):
         """A copy with the inertial parameters (m1, m2, mP, I1, I2) times ``factor``; lengths unchanged."""

@@ -1,6 +1,6 @@
 """Platform trajectories from a CSV file: :func:`read_trajectory_csv` reads and checks the columns
 ``t, x, y, z`` (s, m), refusing in one line what it cannot use; :class:`CsvTrajectory` fits them.
-Notes about a file go to the ``deltactl.trajectory`` logger."""
+Notes about a file go to the ``deltactl.simulation.trajectories`` logger."""
 
 import codecs
 import logging
@@ -11,14 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InvalidInput
-from .smoothing import choose_mu, fit_path
-from .trajectory import Trajectory
-from .validation import nonnegative
+from deltactl.errors import InvalidInput
+from deltactl.simulation.smoothing import choose_mu, fit_path
+from deltactl.simulation.trajectories import Trajectory
+from deltactl.validation import nonnegative
 
 __all__ = ["CsvTrajectory", "read_trajectory_csv", "MIN_ROWS", "MAX_ROWS", "MIN_STEP"]
 
-log = logging.getLogger("deltactl.trajectory")
+log = logging.getLogger("deltactl.simulation.trajectories")
 
 MIN_ROWS = 8  #: fewest data rows accepted
 MAX_ROWS = 2_000_000  #: most data rows accepted (33 min at 1 kHz)
@@ -220,8 +220,9 @@ class CsvTrajectory(Trajectory):
     Notes
     -----
     *Smoothing*: ``lam = mu dt**3`` per axis, ``mu`` minimising GCV over
-    :data:`deltactl.smoothing.MU_GRID` on the inner half of the file or, beyond :data:`~deltactl.smoothing.GCV_WINDOW`
-    rows, of :data:`GCV_WINDOWS` windows of that length; the fit uses every row
+    :data:`deltactl.simulation.smoothing.MU_GRID` on the inner half of the file or, beyond
+    :data:`~deltactl.simulation.smoothing.GCV_WINDOW` rows, of :data:`GCV_WINDOWS` windows of
+    that length; the fit uses every row
     (a banded solve per axis).  1,000,000 rows (78 MB) are read and fitted in
     3-5 s on a 2-core machine.  A clean file is interpolated; with 1e-4 or 1e-3 m
     of noise on the paper's circle at 1 kHz, the rms error is within 20 % of

@@ -2,12 +2,16 @@
 
 import numpy as np
 
-from . import linear
-from .errors import InvalidInput, InvalidType
-from .library import load_library
-from .params import Params
+from deltactl.errors import InvalidInput, InvalidType
+from deltactl.model import linear
+from deltactl.model.library import load_library
+from deltactl.model.params import Params
 
-__all__ = ["Delta"]
+__all__ = ["Delta", "SINGULARITY_THRESHOLD"]
+
+#: Refuse a pose, trajectory or plan where either singularity measure of
+#: :meth:`Delta.singularity_measures` drops below this (both lie in [0, 1]).
+SINGULARITY_THRESHOLD = 0.05
 
 
 def _as_states(name, a):
@@ -173,7 +177,7 @@ class Delta:
         """dq = R dtheta (12)."""
         return self._eval("full_velocity", theta, dtheta, names=["theta", "dtheta"])[0][0]
 
-    # -- the linearised model, d/dt [theta, dtheta] = f(theta, dtheta, u) (deltactl.linear) ----------
+    # -- the linearised model, d/dt [theta, dtheta] = f(theta, dtheta, u) (deltactl.model.linear) ----------
     def _matched_states(self, names, *args):
         """Validated (N, 3) arrays of ``args`` with one N, and whether they are a batch."""
         states = [_as_states(nm, a) for nm, a in zip(names, args)]

@@ -19,10 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..contract import BASE_PARAMETERS
-from ..fileio import Layout, StagedFolder, atomic_write
-from .estimate import ASSUMPTION, PHYSICAL_NAMES
+from deltactl._version import __version__
+from deltactl.contract import BASE_PARAMETERS
+from deltactl.fileio import Layout, StagedFolder, atomic_write
+from deltactl.identification.estimate import ASSUMPTION, PHYSICAL_NAMES
+from deltactl.visual.report import _image, _section, kind, markdown_html
+from deltactl.visual.runs import read_json
 
 __all__ = ["IDENTIFY_LAYOUT", "record", "markdown", "plot_torques", "write_identification"]
 
@@ -121,19 +123,12 @@ def write_identification(dest, ident, log, validate=None, robot_name="paper", fo
         return staged.commit()
 
 
-def _report_kind():
-    """Register the identification folder with ``deltactl report`` (its marker: ``identified.json``)."""
-    from ..report import _image, _section, kind, markdown_html
-    from ..visual_io import read_json
-
-    @kind("identification", "identified.json")
-    def _identification(folder, animation):
-        read_json(folder / "identified.json")
-        md = folder / "identified.md"
-        body = markdown_html(md.read_text(encoding="utf-8"), shift=1) if md.is_file() else ""
-        return "Identified base parameters", [
-            _section("Identification", body),
-            _section("Torques", _image(folder / "figure.png", "Measured and predicted joint torques"))]
-
-
-_report_kind()
+@kind("identification", "identified.json")
+def _identification_page(folder, animation):
+    """The report page of an identification folder (registered with ``deltactl report``)."""
+    read_json(folder / "identified.json")
+    md = folder / "identified.md"
+    body = markdown_html(md.read_text(encoding="utf-8"), shift=1) if md.is_file() else ""
+    return "Identified base parameters", [
+        _section("Identification", body),
+        _section("Torques", _image(folder / "figure.png", "Measured and predicted joint torques"))]

@@ -1,0 +1,1 @@
+"""The controllers' Python side: the laws' gains and what the controller senses."""

@@ -1,0 +1,1 @@
+"""The robot model: parameters, the compiled library, ``Delta``, linearisation, MJCF."""

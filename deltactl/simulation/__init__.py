@@ -1,0 +1,1 @@
+"""Closed-loop runs: the horizon, trajectories and joint references, engines, metrics."""

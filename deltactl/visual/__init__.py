@@ -1,0 +1,1 @@
+"""What a run leaves for a person: results folders, figures, animation, report pages."""
