@@ -7,6 +7,8 @@ sweep) do not import one another.
 """
 
 import ast
+import functools
+import os
 from pathlib import Path
 
 import pytest
@@ -134,3 +136,53 @@ def test_the_cycle_check_sees_a_cycle(monkeypatch):
     monkeypatch.setitem(GRAPH, "deltactl.errors", GRAPH["deltactl.errors"] | {"deltactl.fileio"})
     with pytest.raises(AssertionError, match="import cycles"):
         test_no_import_cycles()
+
+
+@functools.lru_cache(maxsize=None)
+def _layer_of_file(filename):
+    """The layer key of a deltactl source file, or None for any other file."""
+    path = os.path.abspath(filename)
+    if not path.startswith(str(PACKAGE) + os.sep):
+        return None
+    rel = Path(path).relative_to(PACKAGE)
+    return rel.parts[0] if len(rel.parts) > 1 else rel.stem if rel.stem in BOTTOM else ""
+
+
+def test_simulate_travels_down_the_layers(tmp_path):
+    """``deltactl simulate``, profiled call by call: the only calls up the layers are callbacks.
+
+    The command line hands the simulation a results writer (visual/results.py), which the
+    simulation calls as each chunk is done; the engines hand the library's cache the function
+    that builds a compiled loop.  Any other call from a lower layer into a higher one would be
+    a climb back up the layers that the architecture rules out.
+    """
+    import sys
+
+    from deltactl.cli import main
+
+    upward = set()
+
+    def profile(frame, event, arg):
+        if event != "call":
+            return
+        callee = _layer_of_file(frame.f_code.co_filename)
+        caller_frame = frame.f_back
+        while caller_frame is not None and _layer_of_file(caller_frame.f_code.co_filename) is None:
+            caller_frame = caller_frame.f_back
+        if callee is None or caller_frame is None:
+            return
+        caller = _layer_of_file(caller_frame.f_code.co_filename)
+        if LAYERS[callee] > LAYERS[caller]:
+            upward.add(f"{caller}:{caller_frame.f_code.co_name} -> {callee}:{frame.f_code.co_name}")
+
+    sys.setprofile(profile)
+    try:
+        code = main(["simulate", "--controller", "ctc", "--duration", "0.02", "--out", str(tmp_path / "run")])
+    finally:
+        sys.setprofile(None)
+    assert code == 0
+    assert (tmp_path / "run" / "metrics.json").is_file()
+    callbacks = {"simulation:run_horizon -> visual:add", "simulation:run_horizon -> visual:finish",
+                 "model:cached -> simulation:build"}
+    assert upward <= callbacks, sorted(upward - callbacks)
+    assert "simulation:run_horizon -> visual:add" in upward  # the profile sees the sink
