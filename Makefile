@@ -6,13 +6,31 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 .PHONY: study derive test bench tables real-robot identification adaptive planning lint clean example lib \
-  install c-check mutate
+  install c-check mutate lock
 
-$(STAMP): pyproject.toml
+# Every install takes the exact versions of constraints.txt, the ones the documented figures come from.
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[derive,test]'
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[derive,test]'
 	touch $(STAMP)
+
+# The deliberate upgrade: rebuild constraints.txt from a fresh environment with the newest releases
+# (then rerun the figure targets, see docs/conventions.md, and commit the lock with the figures).
+LOCK_VENV := build/lock-venv
+lock:
+	rm -rf $(LOCK_VENV)
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(LOCK_VENV)/bin/python -m pip install --quiet -e '.[derive,test]'
+	{ echo "# The exact versions deltactl's documented figures come from: \`make study\`, \`make test\`"; \
+	  echo "# and every figure target install from here; \`make lock\` rebuilds it from a fresh environment"; \
+	  echo "# with the newest releases (then rerun the figure targets and commit both)."; \
+	  $(LOCK_VENV)/bin/python -c 'import platform; print("# made with Python", platform.python_version())'; \
+	  $(LOCK_VENV)/bin/python -m pip freeze --all --exclude-editable --exclude pip; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt
+	rm -rf $(LOCK_VENV)
+	@echo "constraints.txt rebuilt; \`git diff constraints.txt\` shows what moved"
 
 study: $(STAMP)
 	$(VENV)/bin/deltactl compare --out results --force
