@@ -9,7 +9,6 @@ streamed to ``trajectory.csv`` by :class:`RunWriter` (a sink of
 number of samples, not for its duration.
 """
 
-import json
 import math
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import numpy as np
 
 from .contract import COMMANDED_CSV_COLUMNS, METRIC_KEYS, RUN_CSV_COLUMNS
 from .fileio import Layout
+from .jsonio import dumps
 from .metrics import MetricsAccumulator
 
 __all__ = ["RUN_LAYOUT", "COMPARE_LAYOUT", "RunWriter", "Figures", "write_run_files", "write_comparison_files",
@@ -180,7 +180,7 @@ def write_run_files(folder, res, provenance, figures=None):
     folder = Path(folder)
     if len(res.t):
         (figures or Figures()).draw("plot_run", res, folder / "figure.png")
-    (folder / "metrics.json").write_text(json.dumps(run_record(res, provenance), indent=2) + "\n")
+    (folder / "metrics.json").write_text(dumps(run_record(res, provenance), indent=2) + "\n")
 
 
 def write_comparison_files(folder, results, provenance, figures=None):
@@ -192,7 +192,7 @@ def write_comparison_files(folder, results, provenance, figures=None):
     (folder / "comparison.md").write_text(comparison_markdown(results, LABELS))
     (figures or Figures()).draw("plot_comparison", {n: r for n, r in results.items() if len(r.t)},
                                 folder / "comparison.png")
-    (folder / "comparison.json").write_text(json.dumps(table, indent=2) + "\n")
+    (folder / "comparison.json").write_text(dumps(table, indent=2) + "\n")
 
 
 def comparison_markdown(results, labels=None):

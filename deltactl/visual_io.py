@@ -22,6 +22,7 @@ from .contract import PARAM_NAMES, RUN_CSV_COLUMNS
 from .controllers import LABELS
 from .errors import InvalidInput
 from .fileio import file_mode
+from .jsonio import limit
 from .params import Params
 
 __all__ = ["Run", "read_json", "read_run", "read_plan", "find_runs", "write_frames", "LABELS", "GIF_MAX_FPS"]
@@ -76,7 +77,10 @@ def _params(record, path):
     if not isinstance(given, dict):
         raise InvalidInput(f"{path} has no options.params (the robot's parameters); rerun the simulation")
     try:
-        return Params(**{k: v for k, v in given.items() if k in PARAM_NAMES})
+        kept = {k: v for k, v in given.items() if k in PARAM_NAMES}
+        if "torque_limit" in kept:  # written as null for no limit (docs/conventions.md, "Files")
+            kept["torque_limit"] = limit(kept["torque_limit"])
+        return Params(**kept)
     except (InvalidInput, TypeError) as exc:
         raise InvalidInput(f"{path}: options.params is not a valid robot: {exc}") from None
 

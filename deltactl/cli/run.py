@@ -9,6 +9,7 @@ from .. import __version__
 from ..controllers import CONTROLLERS, PAPER_CONTROLLERS, make_controller
 from ..errors import InvalidInput, SimulationDiverged
 from ..fileio import StagedFolder
+from ..jsonio import versions
 from ..results import COMPARE_LAYOUT, RUN_LAYOUT, Figures, RunWriter, write_comparison_files, write_run_files
 from .options import GAIN_OPTIONS, SENSING_OPTIONS, robot_params
 
@@ -103,7 +104,8 @@ def provenance(robot):
     """What every ``metrics.json`` records of the code that made it."""
     man = robot.library.manifest
     return {"deltactl_version": __version__, "source_hash": man["source_hash"],
-            "casadi_version": man["casadi_version"], "c_sha256": robot.library.c_sha256}
+            "casadi_version": man["casadi_version"], "c_sha256": robot.library.c_sha256,
+            "versions": versions()}
 
 
 def _run_one(plan, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None):

@@ -14,7 +14,6 @@ validation log when there is one).  The folder is staged and swapped in whole
 """
 
 import io
-import json
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +21,7 @@ import numpy as np
 from .. import __version__
 from ..contract import BASE_PARAMETERS
 from ..fileio import Layout, StagedFolder, atomic_write
+from ..jsonio import dumps, versions
 from .estimate import ASSUMPTION, PHYSICAL_NAMES
 
 __all__ = ["IDENTIFY_LAYOUT", "record", "markdown", "plot_torques", "write_identification"]
@@ -38,7 +38,8 @@ def record(ident):
             "parameters": {n: (None if ident.parameters[n] is None else float(ident.parameters[n]))
                            for n in PHYSICAL_NAMES},
             "residual_rms_Nm": float(ident.residual_rms),
-            "validation_rms_Nm": None if ident.validation_rms is None else float(ident.validation_rms)}
+            "validation_rms_Nm": None if ident.validation_rms is None else float(ident.validation_rms),
+            "versions": versions()}
 
 
 def markdown(ident, log, validate=None, robot_name="paper"):
@@ -115,7 +116,7 @@ def write_identification(dest, ident, log, validate=None, robot_name="paper", fo
     staged = StagedFolder(Path(dest), IDENTIFY_LAYOUT)
     staged.check(force)
     with staged:
-        atomic_write(staged.path / "identified.json", json.dumps(record(ident), indent=2) + "\n")
+        atomic_write(staged.path / "identified.json", dumps(record(ident), indent=2) + "\n")
         atomic_write(staged.path / "identified.md", markdown(ident, log, validate, robot_name))
         atomic_write(staged.path / "figure.png", plot_torques(ident, validation=validate is not None))
         return staged.commit()

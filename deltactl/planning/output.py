@@ -7,12 +7,12 @@ error never leaves half a plan, and ``--force`` replaces only the files a plan w
 columns make it a trajectory for ``deltactl simulate --trajectory``.
 """
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..fileio import Layout, atomic_write
+from ..jsonio import dumps
 from ..results import VISUAL_FILES
 from .verify import samples
 
@@ -37,10 +37,12 @@ def plan_samples(plan):
 def provenance(robot):
     """The code that made a plan (as ``metrics.json`` records it for a run)."""
     from .. import __version__
+    from ..jsonio import versions
 
     man = robot.library.manifest
     return {"deltactl_version": __version__, "source_hash": man["source_hash"],
-            "casadi_version": man["casadi_version"], "c_sha256": robot.library.c_sha256}
+            "casadi_version": man["casadi_version"], "c_sha256": robot.library.c_sha256,
+            "versions": versions()}
 
 
 def _csv(data):
@@ -61,4 +63,4 @@ def write_plan_files(folder, plan):
     plot_plan(plan, s, plan.cycle.robot.fk(theta_b), folder / "figure.png")
     rec = plan.record()
     rec.update(provenance(plan.cycle.robot))
-    atomic_write(folder / "plan.json", json.dumps(rec, indent=2, allow_nan=False) + "\n")
+    atomic_write(folder / "plan.json", dumps(rec, indent=2) + "\n")

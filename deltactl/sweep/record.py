@@ -5,6 +5,7 @@ import math
 import numbers
 
 from ..errors import DeltactlError, InvalidInput
+from ..jsonio import dumps, finite
 from ..validation import integer, positive
 
 __all__ = ["IDENTITY_KEYS", "read_record", "check_resume"]
@@ -112,7 +113,8 @@ def check_resume(out, old, new):
     InvalidInput
         The options differ, or the new sweep has fewer samples than the folder's.
     """
-    new_id = json.loads(json.dumps({k: new[k] for k in IDENTITY_KEYS}))  # as it would read back
+    new_id = json.loads(dumps({k: new[k] for k in IDENTITY_KEYS}))  # as it would read back
+    old = dict(old, **finite({k: old[k] for k in IDENTITY_KEYS}))  # an older file's Infinity is today's null
     differ = [k for k in IDENTITY_KEYS if old[k] != new_id[k]]
     if differ:
         what = "; ".join(f"{k} {_short(old[k])} there, {_short(new_id[k])} now" for k in differ)

@@ -52,6 +52,7 @@ def _options(samples, controllers, mass_mismatch, disturbance_scale, payload, se
 def _record(opt):
     """The sweep's config (what a worker needs) and its record (``sweep.json``)."""
     from .. import __version__
+    from ..jsonio import versions
 
     robot, _ = plan_for(opt["duration"], opt["h"], opt["mode"], opt["control_rate"])  # checked before any worker
     config = {"controllers": list(opt["controllers"]),
@@ -61,7 +62,7 @@ def _record(opt):
     record = {**config, "samples": opt["samples"],
               "gains": {name: make_controller(name).describe() for name in opt["controllers"]},
               "source_hash": robot.library.manifest.get("source_hash"),
-              "deltactl_version": __version__, "draws": _DRAWS}
+              "deltactl_version": __version__, "draws": _DRAWS, "versions": versions()}
     config["source_hash"] = record["source_hash"]  # workers check that they run the same model
     return config, record
 

@@ -7,7 +7,6 @@ missing a controller) by rewriting the file atomically, and returns the samples
 already done, which a resumed sweep skips.
 """
 
-import json
 import math
 import re
 from pathlib import Path
@@ -17,6 +16,7 @@ import numpy as np
 from ..contract import METRIC_KEYS
 from ..errors import InvalidInput
 from ..fileio import Layout, append_lines, atomic_write, check_writable, foreign_entries
+from ..jsonio import dumps
 from .draws import DRAW_COLUMNS
 from .record import check_resume, read_record
 
@@ -106,7 +106,7 @@ def prepare(out, record, write):
         except OSError as exc:
             raise InvalidInput(f"cannot create {out}: {exc.strerror or exc}") from None
         if rewrite_meta:
-            atomic_write(meta, json.dumps(record, indent=2) + "\n")
+            atomic_write(meta, dumps(record, indent=2) + "\n")
         if not csv_path.exists():
             atomic_write(csv_path, HEADER + "\n")
     if not csv_path.exists():

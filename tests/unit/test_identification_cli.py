@@ -58,7 +58,8 @@ def test_identify_writes_the_conventions_layout(tmp_path, capsys, trajectory):
                          "--robot-param", "damping=0.1")
     assert code == 0, err
     rec = json.loads((tmp_path / "id" / "identified.json").read_text())
-    assert list(rec) == ["base_parameters", "parameters", "residual_rms_Nm", "validation_rms_Nm"]
+    assert list(rec) == ["base_parameters", "parameters", "residual_rms_Nm", "validation_rms_Nm",
+                         "versions"]
     assert list(rec["base_parameters"]) == list(BASE_NAMES)
     assert all(set(v) == {"value", "std"} for v in rec["base_parameters"].values())
     assert list(rec["parameters"]) == list(PHYSICAL_NAMES) and rec["validation_rms_Nm"] is None
