@@ -285,7 +285,7 @@ def _check_options(out, fps, speed, frame):
         raise InvalidInput(f"--out {out}: {out.parent} is not a writable folder")
 
 
-def animate(folder, out=None, fps=30.0, speed=1.0, frame=None):
+def animate(folder, out=None, fps=30.0, speed=1.0, frame=None, progress=None):
     """Animate the results folder ``folder``; write ``out`` (default ``folder/animation.gif``) atomically.
 
     Parameters
@@ -300,6 +300,8 @@ def animate(folder, out=None, fps=30.0, speed=1.0, frame=None):
         Simulated seconds per second of playback (> 0; 1 is real time).
     frame : float, optional
         Write only the frame at this simulated time (s) as a PNG.
+    progress : deltactl.progress.Progress, optional
+        Where to show the frames drawn and the encoding (default nowhere).
 
     Returns
     -------
@@ -321,10 +323,18 @@ def animate(folder, out=None, fps=30.0, speed=1.0, frame=None):
         times = np.array([float(frame)])
     else:
         times = frame_times(renderer.duration, fps, speed)
+    from .progress import QUIET
+
+    progress = progress or QUIET
     t0 = time.perf_counter()
-    frames = [renderer.draw(t) for t in times]
+    frames = []
+    with progress.bar(len(times), "drawing", unit="frame") as bar:
+        for t in times:
+            frames.append(renderer.draw(t))
+            bar.update(1)
     draw_s = time.perf_counter() - t0
     t0 = time.perf_counter()
+    progress.stage(f"encoding {out.name}")
     write_frames(frames, out, fps)
     return AnimationInfo(out, len(frames), renderer.size, draw_s, time.perf_counter() - t0)
 

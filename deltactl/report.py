@@ -249,9 +249,10 @@ def _animation(folder):
                for f in folder.glob(pattern)]
     if not gif.is_file() or gif.stat().st_mtime < max((f.stat().st_mtime for f in sources), default=0):
         from .animation import animate
+        from .progress import Progress
 
         try:
-            animate(folder)
+            animate(folder, progress=Progress("report: animation"))  # on stderr if it is a terminal
         except InvalidInput as exc:
             return f'<p class="missing">No animation: {html.escape(str(exc))}</p>'
     return _image(gif, "The robot as the compiled model places it, paths and joint torques", wide=True)

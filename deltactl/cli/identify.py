@@ -74,9 +74,10 @@ def _robot(args):
     return Delta(robot_params(args.robot_param, base=preset(args.robot).params))
 
 
-def _excite(args, stdout):
+def _excite(args, stdout, stderr):
     from ..errors import InvalidInput
     from ..identification.excitation import design_excitation, write_csv
+    from ..progress import Progress
 
     out = Path(args.out)
     if out.is_dir():
@@ -86,7 +87,8 @@ def _excite(args, stdout):
     if not out.parent.is_dir():
         raise InvalidInput(f"cannot write {out}: the folder {out.parent} does not exist")
     e = design_excitation(_robot(args), period=args.period, harmonics=args.harmonics, speed_limit=args.speed_limit,
-                          torque_limit=args.torque_limit, seed=args.seed, max_iter=args.max_iter)
+                          torque_limit=args.torque_limit, seed=args.seed, max_iter=args.max_iter,
+                          progress=Progress("excite", stderr))
     write_csv(out, e)
     print(f"excitation: {out} ({e.trajectory.period:g} s at 1 kHz, {e.trajectory.harmonics} harmonics, "
           f"{e.iterations} iterations)\n"
@@ -96,18 +98,22 @@ def _excite(args, stdout):
           f"of {e.torque_limit:.3g} N m, smallest singularity measure {e.min_singularity:.3f}", file=stdout)
 
 
-def _identify(args, stdout):
+def _identify(args, stdout, stderr):
     from ..fileio import StagedFolder
     from ..identification.estimate import identify
     from ..identification.logs import DEFAULT_CUTOFF, read_log
     from ..identification.report import IDENTIFY_LAYOUT, write_identification
+    from ..progress import Progress
 
     StagedFolder(Path(args.out), IDENTIFY_LAYOUT).check(args.force)  # before any work
     cutoff = DEFAULT_CUTOFF if args.cutoff is None else args.cutoff
-    robot = _robot(args)
+    robot, say = _robot(args), Progress("identify", stderr).stage
+    say(f"reading {args.log}" + (f" and {args.validate}" if args.validate else ""))
     log = read_log(args.log, cutoff)
     validate = read_log(args.validate, cutoff) if args.validate else None
+    say("filtering and weighted least squares")
     ident = identify(log, robot, validate=validate, cutoff=cutoff, held=args.torques == "held")
+    say("writing identified.json, identified.md and the figure")
     dest = write_identification(args.out, ident, log, validate, args.robot, force=args.force)
     print(f"identified: {dest / 'identified.json'}, identified.md, figure.png", file=stdout)
     for name, e in ident.base_parameters().items():
@@ -119,7 +125,7 @@ def _identify(args, stdout):
 def run(args, stdout=None, stderr=None):
     """Carry out a parsed ``excite`` or ``identify`` command; print what was written; return the exit code."""
     if args.command == "excite":
-        _excite(args, stdout)
+        _excite(args, stdout, stderr)
     else:
-        _identify(args, stdout)
+        _identify(args, stdout, stderr)
     return 0

@@ -109,13 +109,14 @@ def run(args, stdout, stderr):
     from ..fileio import StagedFolder
     from ..planning import make_task, plan_cycle
     from ..planning.output import PLAN_LAYOUT, write_plan_files
+    from ..progress import Progress
 
     task = make_task(args.robot, pick=args.pick, place=args.place, lift=args.lift, payload=args.payload,
                      torque_limit=args.torque_limit, speed_limit=args.speed_limit, jerk_limit=args.jerk_limit)
     staged = StagedFolder(Path(args.out), PLAN_LAYOUT)
     _refuse_other_kind(staged.dest)
     staged.check(args.force)  # before any work: nothing of a refused plan is computed or written
-    plan = plan_cycle(task, args.method)
+    plan = plan_cycle(task, args.method, progress=Progress("plan", stderr))
     with staged:
         write_plan_files(staged.path, plan)
         staged.commit()

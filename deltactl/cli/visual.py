@@ -44,8 +44,10 @@ def run(args, stdout=None, stderr=None):
     """Carry out a parsed ``animate`` or ``report`` command; print what was written; return the exit code."""
     if args.command == "animate":
         from ..animation import animate
+        from ..progress import Progress
 
-        info = animate(args.dir, out=args.out, fps=args.fps, speed=args.speed, frame=args.frame)
+        info = animate(args.dir, out=args.out, fps=args.fps, speed=args.speed, frame=args.frame,
+                       progress=Progress("animate", stderr))
         print(f"animation: {info.path} ({info.frames} frame{'s' if info.frames > 1 else ''} of "
               f"{info.size[0]} x {info.size[1]} px; drawing {info.draw_s:.2f} s, "
               f"encoding {info.encode_s:.2f} s)", file=stdout)

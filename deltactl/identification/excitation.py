@@ -253,7 +253,7 @@ def _dense(traj, rate=1000.0):
     return t, th, dth, ddth, u, smin, cond
 
 
-def _optimise(problem, start, max_iter):
+def _optimise(problem, start, max_iter, bar=None):
     """SLSQP from the feasible ``start``: ``(best feasible iterate, iterations, exit message)``."""
     from scipy.optimize import minimize
 
@@ -267,14 +267,19 @@ def _optimise(problem, start, max_iter):
     cons = [{"type": "ineq", "fun": problem.linear_margin, "jac": lambda z: problem.G},
             {"type": "ineq", "fun": problem.nonlinear},
             {"type": "eq", "fun": lambda z: problem.E @ z, "jac": lambda z: problem.E}]
-    res = minimize(problem.objective, start, method="SLSQP", constraints=cons, callback=keep_best,
+    def step(z):  # once per SLSQP iteration
+        if bar is not None:
+            bar.update(1)
+        keep_best(z)
+
+    res = minimize(problem.objective, start, method="SLSQP", constraints=cons, callback=step,
                    options={"maxiter": int(max_iter), "ftol": 1e-6})
     keep_best(res.x)
     return best["z"], int(res.nit), str(res.message)
 
 
 def design_excitation(robot, period=5.0, harmonics=5, speed_limit=None, torque_limit=None, seed=0,
-                      max_iter=60, random_trials=20, points=None):
+                      max_iter=60, random_trials=20, points=None, progress=None):
     """Design an excitation trajectory for ``robot`` (its nominal model gives the torques).
 
     Parameters
@@ -294,6 +299,8 @@ def design_excitation(robot, period=5.0, harmonics=5, speed_limit=None, torque_l
         Random feasible trajectories whose condition numbers are reported (the median).
     points : int, optional
         Grid points per period for the optimisation (default ``max(150, 30 K)``).
+    progress : deltactl.progress.Progress, optional
+        Where to show the stages and the iterations (default nowhere).
 
     Returns
     -------
@@ -304,8 +311,10 @@ def design_excitation(robot, period=5.0, harmonics=5, speed_limit=None, torque_l
     InvalidInput
         For invalid options, or limits no trajectory of this class meets.
     """
+    from ..progress import QUIET
     from ..validation import integer, positive
 
+    progress = progress or QUIET
     period, harmonics = positive(period, "period"), integer(harmonics, "harmonics", minimum=1, maximum=20)
     max_iter = integer(max_iter, "max-iter", minimum=1)
     speed, torque = default_limits(robot)
@@ -318,8 +327,11 @@ def design_excitation(robot, period=5.0, harmonics=5, speed_limit=None, torque_l
         raise InvalidInput(f"the robot cannot hold its home pose within the torque limit {torque:g} N m; "
                            "raise --torque-limit")
     rng = np.random.default_rng(seed)
+    progress.stage(f"{max(1, random_trials)} random feasible trajectories")
     starts = [problem.random_feasible(rng, theta0) for _ in range(max(1, random_trials))]
-    z, nit, message = _optimise(problem, starts[0], max_iter)
+    with progress.bar(max_iter, "SLSQP, condition number", unit="iter") as bar:
+        z, nit, message = _optimise(problem, starts[0], max_iter, bar)
+    progress.stage("checking the design at 1 kHz")
     traj = FourierTrajectory.from_vector(robot, period, harmonics, z)
     _, th, dth, _, u, smin, cond = _dense(traj)
     outside = th.min() < JOINT_RANGE[0] or th.max() > JOINT_RANGE[1]

@@ -121,8 +121,10 @@ def _optimal(robot, task, path, guide):
     return [first, back], solver
 
 
-def plan_cycle(task, method="optimal"):
+def plan_cycle(task, method="optimal", progress=None):
     """Plan ``task``'s cycle by ``method``, verify it, and return the :class:`CyclePlan`.
+
+    ``progress`` (a :class:`deltactl.progress.Progress`, default none) is told each stage.
 
     Raises
     ------
@@ -131,19 +133,25 @@ def plan_cycle(task, method="optimal"):
     PlanningError
         If no motion meets the limits, or the plan fails its verification.
     """
+    from ..progress import QUIET
+
     choice(method, "method", METHODS)
+    progress = progress or QUIET
     t0 = time.perf_counter()
     robot = Delta(task.params)
     path = check_task(robot, task)
+    progress.stage("baselines, shortest durations by bisection")
     baselines = {law: Cycle(robot, [BaselineLeg(robot, path, law, shortest_duration(robot, path, law, task.limits,
                                                                                    reverse=r), reverse=r)
                                     for r in (False, True)]) for law in LAWS}
     best = min(baselines, key=lambda law: baselines[law].duration)
     solver = None
     if method == "optimal":
+        progress.stage("minimum time by IPOPT")
         legs, solver = _optimal(robot, task, path, baselines[best])
         cycle = Cycle(robot, legs)
     else:
         cycle = baselines[method]
+    progress.stage("verifying the plan at 1 kHz")
     verification = verify(task, cycle, path.z_lift)
     return CyclePlan(task, method, cycle, baselines, solver, verification, time.perf_counter() - t0)
