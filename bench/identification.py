@@ -104,6 +104,12 @@ def excitation_table(quick):
               f"{e.random_conditions.min():.3g} | {e.iterations} | {max(e.peak_speed):.3g} rad/s | "
               f"{max(e.peak_torque):.3g} N m | {time.perf_counter() - t0:.1f} s |")
     print()
+    for name, e in designs.items():  # how the optimum moves each joint (the prose below the table)
+        t = np.linspace(0.0, e.trajectory.period, 5001)
+        th = np.degrees(e.trajectory.joint(t)[0])
+        print(f"- {name}: " + "; ".join(f"joint {j + 1} {th[:, j].min():.0f}° to {th[:, j].max():.0f}°, "
+                                        f"peak {e.peak_speed[j]:.2g} rad/s" for j in range(3)))
+    print()
     return designs
 
 
