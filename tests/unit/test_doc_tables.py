@@ -1,7 +1,7 @@
 """Committed tables match what their ``make`` target prints, where that is cheap to check.
 
-The README's headline table is ``make study``'s ``results/comparison.md`` (``deltactl compare``)
-at three significant figures, and the lock it was made with is the one the environment has.
+The README's headline table and docs/study.md's first are ``make study``'s runs (``deltactl
+compare``) at three significant figures, and the lock it was made with is the one the environment has.
 """
 
 import importlib.metadata
@@ -36,6 +36,11 @@ def test_the_readme_headline_table_is_what_make_study_prints(tmp_path, capsys):
     assert [c.strip() for c in head.strip("|").split("|")][1:] == list(COLUMNS)
     expected = [[LABELS[n], *(f"{table[n][k]:.3g}" for k in COLUMNS)] for n in ("ctc", "smc", "nnsmc")]
     assert rows == expected
+    # docs/study.md's first table: the same runs, every metric but the wall time (`make tables`)
+    head, rows = _table_after((ROOT / "docs" / "study.md").read_text(), "| controller | rms_joint_error_rad |")
+    keys = [c.strip() for c in head.strip("|").split("|")][1:]
+    assert len(keys) == 6 and "wall_time_s" not in keys
+    assert rows == [[LABELS[n], *(f"{table[n][k]:.3g}" for k in keys)] for n in ("ctc", "smc", "nnsmc")]
 
 
 def test_the_environment_is_the_lock():
