@@ -56,9 +56,10 @@ real-robot: $(STAMP)
 identification: $(STAMP)
 	cd bench && ../$(PY) identification.py
 
-# The adaptive CTC against the paper's controllers, with a payload appearing mid-run (docs/identification.md).
+# The adaptive CTC against the paper's controllers, with a payload appearing mid-run, and its tuning grid
+# (docs/identification.md).
 adaptive: $(STAMP)
-	cd bench && ../$(PY) adaptive.py
+	cd bench && ../$(PY) adaptive.py --grid
 
 # Pick-and-place cycle times by method, and the controllers tracking a planned cycle (docs/planning.md).
 planning: $(STAMP)
