@@ -74,6 +74,7 @@ mutate: $(STAMP)
 
 example: $(STAMP)
 	$(MAKE) -C examples
+	$(PY) examples/optimal_move.py
 
 # --- The C library: `make lib` (build/lib), `make install PREFIX=dir` --------------------
 # Both precisions from the one generated C file: double, and float (-Dcasadi_real=float).
