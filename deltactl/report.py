@@ -222,6 +222,8 @@ def _options(by_label):
 
 def _provenance(rec):
     rows = [(k, rec.get(k)) for k in _PROVENANCE]
+    found = rec.get("versions")
+    rows += [(f"{name} (versions)", v) for name, v in (found.items() if isinstance(found, dict) else ())]
     rows.append(("report written by deltactl", __version__))
     return _table(["name", "value"], rows)
 

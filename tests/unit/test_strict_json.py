@@ -61,6 +61,9 @@ def test_every_written_json_is_strict(tmp_path, capsys, trajectory):  # noqa: F8
                 strict(tmp_path / "sw" / "sweep.json"), strict(tmp_path / "plan" / "plan.json"),
                 strict(tmp_path / "id" / "identified.json")):
         assert rec["versions"] == versions()
+    # the report shows them
+    assert run(capsys, "report", tmp_path / "sim", "--no-animation")[0] == 0
+    assert f"numpy (versions)</td><td>{np.__version__}" in (tmp_path / "sim" / "report.html").read_text()
     # animate reads a null torque limit back
     assert run(capsys, "animate", tmp_path / "sim", "--frame", "0.01", "--out", tmp_path / "f.png")[0] == 0
 
