@@ -45,6 +45,7 @@ def test_stage_lines_only_on_a_terminal(monkeypatch):
     assert not Progress("x", Terminal()).enabled
 
 
+@pytest.mark.timeout(300)  # five commands (as the next test): about 10 s on an idle machine
 def test_commands_are_quiet_when_stderr_is_not_a_terminal(tmp_path, capsys, trajectory):  # noqa: F811
     assert main(["excite", "--out", str(tmp_path / "e.csv"), *EXCITE]) == 0
     assert main(["plan", "--method", "cycloidal", "--out", str(tmp_path / "p")]) == 0
@@ -56,6 +57,7 @@ def test_commands_are_quiet_when_stderr_is_not_a_terminal(tmp_path, capsys, traj
     assert out.err == "" and "excitation:" in out.out and "plan:" in out.out
 
 
+@pytest.mark.timeout(300)
 def test_commands_show_their_stages_on_a_terminal(tmp_path, trajectory):  # noqa: F811
     log = write_log(tmp_path / "log.csv", *synthetic(trajectory))
     shown = {}

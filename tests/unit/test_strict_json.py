@@ -31,6 +31,7 @@ def run(capsys, *args):
     return code, err
 
 
+@pytest.mark.timeout(300)  # seven commands: 20 s on an idle 2-core machine, over 100 s on a loaded one
 def test_every_written_json_is_strict(tmp_path, capsys, trajectory):  # noqa: F811
     short = ("--duration", "0.02")
     assert run(capsys, "simulate", "--controller", "actc", *short, "--out", tmp_path / "sim")[0] == 0
