@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from deltactl.cli import main
+from deltactl.jsonio import limit
 from tests import ROOT
 
 
@@ -93,7 +94,8 @@ def test_nnsmc_options_reach_the_run(here, capsys):
 
 def test_adapt_limit_reaches_the_run(here, capsys):
     cli(["simulate", "--controller", "actc", "--duration", "0.05", "--adapt-limit", "inf", "--out", "r"], capsys, 0)
-    assert metrics(here / "r")["options"]["gains"]["adapt_limit"] == float("inf")
+    written = metrics(here / "r")["options"]["gains"]["adapt_limit"]
+    assert written is None and limit(written) == float("inf")  # strict JSON: null is no limit
     cli(["simulate", "--controller", "actc", "--duration", "0.05", "--robot-param", "torque_limit=5",
          "--adapt-limit", "3.5", "--out", "s"], capsys, 0)
     assert metrics(here / "s")["options"]["gains"]["adapt_limit"] == 3.5
