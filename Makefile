@@ -6,13 +6,31 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 .PHONY: study derive test bench tables real-robot identification adaptive planning lint clean example lib \
-  install c-check mutate
+  install c-check mutate lock
 
-$(STAMP): pyproject.toml
+# Every install takes the exact versions of constraints.txt, the ones the documented figures come from.
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[derive,test]'
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[derive,test]'
 	touch $(STAMP)
+
+# The deliberate upgrade: rebuild constraints.txt from a fresh environment with the newest releases
+# (then rerun the figure targets, see docs/conventions.md, and commit the lock with the figures).
+LOCK_VENV := build/lock-venv
+lock:
+	rm -rf $(LOCK_VENV)
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(LOCK_VENV)/bin/python -m pip install --quiet -e '.[derive,test]'
+	{ echo "# The exact versions deltactl's documented figures come from: \`make study\`, \`make test\`"; \
+	  echo "# and every figure target install from here; \`make lock\` rebuilds it from a fresh environment"; \
+	  echo "# with the newest releases (then rerun the figure targets and commit both)."; \
+	  $(LOCK_VENV)/bin/python -c 'import platform; print("# made with Python", platform.python_version())'; \
+	  $(LOCK_VENV)/bin/python -m pip freeze --all --exclude-editable --exclude pip; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt
+	rm -rf $(LOCK_VENV)
+	@echo "constraints.txt rebuilt; \`git diff constraints.txt\` shows what moved"
 
 study: $(STAMP)
 	$(VENV)/bin/deltactl compare --out results --force
@@ -38,9 +56,10 @@ real-robot: $(STAMP)
 identification: $(STAMP)
 	cd bench && ../$(PY) identification.py
 
-# The adaptive CTC against the paper's controllers, with a payload appearing mid-run (docs/identification.md).
+# The adaptive CTC against the paper's controllers, with a payload appearing mid-run, and its tuning grid
+# (docs/identification.md).
 adaptive: $(STAMP)
-	cd bench && ../$(PY) adaptive.py
+	cd bench && ../$(PY) adaptive.py --grid
 
 # Pick-and-place cycle times by method, and the controllers tracking a planned cycle (docs/planning.md).
 planning: $(STAMP)
@@ -55,6 +74,7 @@ mutate: $(STAMP)
 
 example: $(STAMP)
 	$(MAKE) -C examples
+	$(PY) examples/optimal_move.py
 
 # --- The C library: `make lib` (build/lib), `make install PREFIX=dir` --------------------
 # Both precisions from the one generated C file: double, and float (-Dcasadi_real=float).

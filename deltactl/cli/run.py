@@ -10,6 +10,7 @@ from deltactl.cli.options import GAIN_OPTIONS, SENSING_OPTIONS, robot_params
 from deltactl.control.controllers import CONTROLLERS, PAPER_CONTROLLERS, make_controller
 from deltactl.errors import InvalidInput, SimulationDiverged
 from deltactl.fileio import StagedFolder
+from deltactl.jsonio import versions
 from deltactl.visual.results import (
     COMPARE_LAYOUT,
     RUN_LAYOUT,
@@ -110,7 +111,8 @@ def provenance(robot):
     """What every ``metrics.json`` records of the code that made it."""
     man = robot.library.manifest
     return {"deltactl_version": __version__, "source_hash": man["source_hash"],
-            "casadi_version": man["casadi_version"], "c_sha256": robot.library.c_sha256}
+            "casadi_version": man["casadi_version"], "c_sha256": robot.library.c_sha256,
+            "versions": versions()}
 
 
 def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None):

@@ -43,9 +43,11 @@ def add_parsers(sub):
 def run(args, stdout=None, stderr=None):
     """Carry out a parsed ``animate`` or ``report`` command; print what was written; return the exit code."""
     if args.command == "animate":
+        from deltactl.progress import Progress
         from deltactl.visual.animation import animate
 
-        info = animate(args.dir, out=args.out, fps=args.fps, speed=args.speed, frame=args.frame)
+        info = animate(args.dir, out=args.out, fps=args.fps, speed=args.speed, frame=args.frame,
+                       progress=Progress("animate", stderr))
         print(f"animation: {info.path} ({info.frames} frame{'s' if info.frames > 1 else ''} of "
               f"{info.size[0]} x {info.size[1]} px; drawing {info.draw_s:.2f} s, "
               f"encoding {info.encode_s:.2f} s)", file=stdout)

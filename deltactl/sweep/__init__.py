@@ -17,7 +17,7 @@ workers must be able to import ``deltactl``), or in-process
 (``scheduler="serial"``).  Every wait on a scheduler is bounded
 (:class:`Timeouts`: 10 s to connect, 10 s for its answer, 30 s for a worker).
 Each worker process loads the compiled model and builds the
-:class:`~deltactl.simulation.runner.Horizon` once.  Workers of an existing cluster run
+:class:`~deltactl.simulation.horizon.Horizon` once.  Workers of an existing cluster run
 about 20 % faster when started with ``MALLOC_MMAP_THRESHOLD_=33554432`` in their
 environment (see :data:`MALLOC_MMAP_THRESHOLD`; LocalClusters made here get it).
 

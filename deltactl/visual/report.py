@@ -136,7 +136,7 @@ def _sweep(folder, animation):
 @kind("plan", "plan.json")
 def _plan(folder, animation):
     rec = read_json(folder / "plan.json")
-    sections = [_section("Horizon", _kv_table(rec)),
+    sections = [_section("Plan", _kv_table(rec)),
                 _section("Figure", _image(folder / "figure.png", "The planned motion"))]
     if animation:
         sections.insert(1, _section("Animation", _animation(folder)))
@@ -222,6 +222,8 @@ def _options(by_label):
 
 def _provenance(rec):
     rows = [(k, rec.get(k)) for k in _PROVENANCE]
+    found = rec.get("versions")
+    rows += [(f"{name} (versions)", v) for name, v in (found.items() if isinstance(found, dict) else ())]
     rows.append(("report written by deltactl", __version__))
     return _table(["name", "value"], rows)
 
@@ -248,10 +250,11 @@ def _animation(folder):
     sources = [f for pattern in ("*.json", "trajectory.csv", "*/trajectory.csv", "*/metrics.json")
                for f in folder.glob(pattern)]
     if not gif.is_file() or gif.stat().st_mtime < max((f.stat().st_mtime for f in sources), default=0):
+        from deltactl.progress import Progress
         from deltactl.visual.animation import animate
 
         try:
-            animate(folder)
+            animate(folder, progress=Progress("report: animation"))  # on stderr if it is a terminal
         except InvalidInput as exc:
             return f'<p class="missing">No animation: {html.escape(str(exc))}</p>'
     return _image(gif, "The robot as the compiled model places it, paths and joint torques", wide=True)

@@ -16,6 +16,7 @@ import numpy as np
 from deltactl.contract import PARAM_NAMES, RUN_CSV_COLUMNS
 from deltactl.control.controllers import LABELS
 from deltactl.errors import InvalidInput
+from deltactl.jsonio import limit
 from deltactl.model.params import Params
 
 __all__ = ["Run", "read_json", "read_run", "read_plan", "find_runs", "LABELS"]
@@ -67,7 +68,10 @@ def _params(record, path):
     if not isinstance(given, dict):
         raise InvalidInput(f"{path} has no options.params (the robot's parameters); rerun the simulation")
     try:
-        return Params(**{k: v for k, v in given.items() if k in PARAM_NAMES})
+        kept = {k: v for k, v in given.items() if k in PARAM_NAMES}
+        if "torque_limit" in kept:  # written as null for no limit (docs/conventions.md, "Files")
+            kept["torque_limit"] = limit(kept["torque_limit"])
+        return Params(**kept)
     except (InvalidInput, TypeError) as exc:
         raise InvalidInput(f"{path}: options.params is not a valid robot: {exc}") from None
 

@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "deltactl"
 
 #: The bottom-layer modules: what every layer may use.
-BOTTOM = ("_sources", "_version", "contract", "errors", "fileio", "validation")
+BOTTOM = ("_sources", "_version", "contract", "errors", "fileio", "jsonio", "progress", "validation")
 #: Layer of each part of deltactl, bottom (0) to top; equal layers may not import each other.
 LAYERS = {**dict.fromkeys(BOTTOM, 0), "model": 1, "control": 2, "simulation": 3, "visual": 4,
           "identification": 5, "planning": 5, "sweep": 5, "cli": 6, "__main__": 7, "": 7}
