@@ -6,23 +6,43 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 .PHONY: study derive test bench tables real-robot identification adaptive planning lint clean example lib \
-  install c-check mutate
+  install c-check mutate model model-derivatives
+JOBS := $(shell nproc 2>/dev/null || echo 2)
+.SECONDEXPANSION:
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[derive,test]'
 	touch $(STAMP)
+	$(MAKE) --no-print-directory -j$(JOBS) model
 
-study: $(STAMP)
+# The compiled model, built at install into build/model (searched before the cache): `make -j`
+# compiles the units once (the C library's double objects), the loader links them.
+MODEL_STAMP := build/model/.built
+model: $(MODEL_STAMP)
+$(MODEL_STAMP): generated/manifest.json $$(OBJS_deltactl_model)
+	@mkdir -p build/model
+	$(PY) -m deltactl._prebuild --derivatives --into build/model --objects build/obj
+	touch $@
+model-derivatives: model
+
+study: $(STAMP) $(MODEL_STAMP)
 	$(VENV)/bin/deltactl compare --out results --force
 	@echo "results in results/ (comparison.md, comparison.png, one folder per controller)"
 
 derive: $(STAMP)
 	PYTHONHASHSEED=0 $(PY) -m derive generated
 
+# Everything the tests load or link is built first, outside their time limits: the C library,
+# the model with its derivative code (build/model), the C example.
 test: $(STAMP)
+	$(MAKE) --no-print-directory -j$(JOBS) lib model build/examples/mass_matrix
 	$(PY) -m pytest
+
+build/examples/mass_matrix: examples/mass_matrix.c generated/deltactl_model_robot.c generated/deltactl_model.h
+	@mkdir -p build/examples
+	$(MAKE) --no-print-directory -s -C examples CC=gcc OUT=$(abspath $@)
 
 bench: $(STAMP)
 	cd bench && ../$(PY) run.py && ../$(PY) bench_sweep.py
@@ -57,7 +77,8 @@ example: $(STAMP)
 	$(MAKE) -C examples
 
 # --- The C library: `make lib` (build/lib), `make install PREFIX=dir` --------------------
-# Both precisions from the one generated C file: double, and float (-Dcasadi_real=float).
+# Both precisions from the generated C units: double, and float (-Dcasadi_real=float); each unit
+# is one object, so `make -j` compiles them in parallel (the derivative units at -O0, by their pragmas).
 # Shared libraries are versioned: libdeltactl_model.so.$(VERSION), soname .so.$(SOVERSION).
 VERSION := $(shell sed -n 's/^version = "\(.*\)"/\1/p' pyproject.toml)
 SOVERSION := $(firstword $(subst ., ,$(VERSION)))
@@ -68,24 +89,29 @@ PREFIX ?= /usr/local
 DESTDIR ?=
 DEST = $(DESTDIR)$(abspath $(PREFIX))
 LIBS_BUILT := $(foreach n,$(LIBNAMES),build/lib/lib$(n).a build/lib/lib$(n).so.$(VERSION) build/lib/lib$(n).so)
+UNITS := $(basename $(notdir $(wildcard generated/deltactl_model_*.c)))
+OBJS_deltactl_model := $(UNITS:%=build/obj/%.o)
+OBJS_deltactl_model_f32 := $(UNITS:%=build/obj/f32/%.o)
 
 lib: $(LIBS_BUILT)
 
-build/obj/deltactl_model.o: generated/deltactl_model.c generated/deltactl_model.h Makefile
+build/obj/%.o: generated/%.c generated/deltactl_model.h Makefile
 	@mkdir -p build/obj
-	$(CC) $(LIB_CFLAGS) -c generated/deltactl_model.c -o $@
+	$(CC) $(LIB_CFLAGS) -c $< -o $@
 
-build/obj/deltactl_model_f32.o: generated/deltactl_model.c generated/deltactl_model.h Makefile
-	@mkdir -p build/obj
-	$(CC) $(LIB_CFLAGS) -Dcasadi_real=float -c generated/deltactl_model.c -o $@
+build/obj/f32/%.o: generated/%.c generated/deltactl_model.h Makefile
+	@mkdir -p build/obj/f32
+	$(CC) $(LIB_CFLAGS) -Dcasadi_real=float -c $< -o $@
 
-build/lib/lib%.a: build/obj/%.o
+# The objects are kept (not intermediate): a rerun of `make lib` compiles only what changed.
+.SECONDARY: $(OBJS_deltactl_model) $(OBJS_deltactl_model_f32)
+build/lib/lib%.a: $$(OBJS_$$*)
 	@mkdir -p build/lib
-	rm -f $@ && ar rcD $@ $<
+	rm -f $@ && ar rcD $@ $^
 
-build/lib/lib%.so.$(VERSION): build/obj/%.o
+build/lib/lib%.so.$(VERSION): $$(OBJS_$$*)
 	@mkdir -p build/lib
-	$(CC) -shared -Wl,-soname,lib$*.so.$(SOVERSION) -Wl,--no-undefined $< -lm -o $@
+	$(CC) -shared -Wl,-soname,lib$*.so.$(SOVERSION) -Wl,--no-undefined $^ -lm -o $@
 
 build/lib/lib%.so: build/lib/lib%.so.$(VERSION)
 	ln -sf lib$*.so.$(VERSION) build/lib/lib$*.so.$(SOVERSION)

@@ -1,17 +1,21 @@
 """Find, build and load the generated C model; verify every piece before it is used.
 
-The generated C (``generated/``, committed) is compiled on first use into a cache
-(``$DELTACTL_CACHE_DIR``, else ``$XDG_CACHE_HOME/deltactl``, else ``~/.cache/deltactl``).
-Before anything is loaded:
+The generated C (``generated/``, committed: one header, one C file per unit,
+:mod:`derive.units`) is compiled on first use into a cache (``$DELTACTL_CACHE_DIR``, else
+``$XDG_CACHE_HOME/deltactl``, else ``~/.cache/deltactl``), unless a checkout's
+``build/model`` holds a verified build (``make`` makes one at install).  The units every run
+needs compile in parallel; the derivative units only when derivatives are asked for
+(:func:`model_function`).  Before anything is loaded:
 
 - the manifest must record the runtime's contract (parameter order, gains, state
   layouts: :func:`deltactl.contract.contract_mismatch`);
-- the C file and header must have the SHA-256 the manifest records (a hand edit is
-  refused: run ``make derive``);
+- every C file and the header must have the SHA-256 the manifest records (a hand edit
+  is refused: run ``make derive``);
 - in a checkout, the manifest's source hash must match ``derive/`` (and the contract);
-- a cached library is named by the C file's hash and carries its own SHA-256 beside it
-  (``.so.sha256``); a library whose bytes do not match is rebuilt (atomically), never
-  loaded, so a truncated or damaged cache cannot crash the process;
+- each unit's object is named by the unit's hash, a library by its units' hashes, and
+  each carries its own SHA-256 beside it (``.sha256``); one whose bytes do not match is
+  rebuilt (atomically), never loaded, so a truncated or damaged cache cannot crash the
+  process (:mod:`deltactl._build`);
 - every function's output must match the manifest's check values (the derivative code's too).
 
 Derivative code (``adj1_NAME``, ``fwd1_adj1_NAME``, the manifest's ``"derivatives"``) makes
@@ -24,15 +28,13 @@ import functools
 import hashlib
 import json
 import os
-import shutil
-import subprocess
-import tempfile
 import threading
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from ._build import CFLAGS, build_library, sha256
 from ._sources import source_hash
 from .contract import contract_mismatch
 from .errors import GeneratedCodeError, InvalidInput
@@ -43,12 +45,8 @@ __all__ = ["Library", "load_library", "model_function", "build_shared_library", 
 #: Inputs of the compiled functions that a batch shares rather than repeats (see :meth:`Library.mapped`).
 SHARED_INPUTS = ("p", "p_hat", "gains", "h", "u_limit")
 
-#: Strict flags every build of the generated C must pass.
-CFLAGS = ("-O3", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror")
-
-
 def _sha256(path):
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return sha256(path)
 
 
 def _locate():
@@ -65,84 +63,15 @@ def _locate():
     return here / "generated", None
 
 
-def _cache_dir():
-    """The cache folder and a phrase naming where it came from (for messages)."""
-    env = os.environ.get("DELTACTL_CACHE_DIR")
-    if env:
-        return Path(env), "DELTACTL_CACHE_DIR"
-    base = os.environ.get("XDG_CACHE_HOME")
-    if base:
-        return Path(base) / "deltactl", "XDG_CACHE_HOME"
-    return Path.home() / ".cache" / "deltactl", None
+def build_shared_library(c_files, out_dir=None, name=None):
+    """Compile the C unit(s) ``c_files`` with :data:`CFLAGS` into the cache (unless a verified build exists).
 
-
-def _compiler():
-    cc = os.environ.get("CC")
-    if cc:
-        if shutil.which(cc):
-            return cc
-        raise GeneratedCodeError(f"the C compiler CC={cc!r} was not found; install gcc or set CC to a compiler")
-    for name in ("cc", "gcc", "clang"):
-        if shutil.which(name):
-            return name
-    raise GeneratedCodeError("no C compiler found to build the generated model: install gcc (or set CC)")
-
-
-def _cache_error(out_dir, origin, exc):
-    where = f"the cache {out_dir}" + (f" (set by {origin})" if origin else "")
-    return GeneratedCodeError(f"cannot build the compiled model into {where}: {exc.strerror or exc}; "
-                              "set DELTACTL_CACHE_DIR to a writable folder")
-
-
-def _library_ok(lib):
-    """A cached library is usable only if its recorded digest matches its bytes."""
-    digest = lib.with_name(lib.name + ".sha256")
-    try:
-        return digest.read_text().strip() == _sha256(lib)
-    except OSError:
-        return False
-
-
-def build_shared_library(c_file, out_dir=None):
-    """Compile ``c_file`` with :data:`CFLAGS` into the cache (unless a verified build exists); return its path.
-
-    The build and its digest go to temporary names and are renamed when complete, so
-    a concurrent or interrupted build never leaves a half-written library in use.
+    Each unit compiles (in parallel) to an object cached by its hash, then they are linked
+    into ``lib<name>-<key>.so`` (``name`` defaults to the first unit's stem); see
+    :func:`deltactl._build.build_library`.  Returns the library's path.
     """
-    c_file = Path(c_file)
-    origin = None
-    if out_dir is None:
-        out_dir, origin = _cache_dir()
-    out_dir = Path(out_dir)
-    lib = out_dir / f"lib{c_file.stem}-{_sha256(c_file)[:16]}.so"
-    if lib.exists() and _library_ok(lib):
-        return lib
-    cc = _compiler()
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(suffix=".so", dir=out_dir)
-        os.close(fd)
-    except OSError as exc:
-        raise _cache_error(out_dir, origin, exc) from None
-    try:
-        proc = subprocess.run([cc, *CFLAGS, str(c_file), "-o", tmp, "-lm"], capture_output=True, text=True)
-        if proc.returncode != 0:
-            first = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}, no output"])[0]
-            raise GeneratedCodeError(
-                f"the C compiler {cc!r} failed to build {c_file} ({first}); check the compiler "
-                "(or set CC), or run `make derive` if the generated C is damaged")
-        digest = _sha256(tmp)
-        dfd, dtmp = tempfile.mkstemp(suffix=".sha256", dir=out_dir)
-        with os.fdopen(dfd, "w") as f:
-            f.write(digest + "\n")
-        os.replace(tmp, lib)
-        os.replace(dtmp, lib.with_name(lib.name + ".sha256"))
-    except OSError as exc:
-        raise _cache_error(out_dir, origin, exc) from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return lib
+    c_files = [c_files] if isinstance(c_files, (str, os.PathLike)) else list(c_files)
+    return build_library(c_files, name or Path(c_files[0]).stem, out_dir)
 
 
 def _read_manifest(gen):
@@ -168,10 +97,10 @@ class Library:
     path : pathlib.Path
         The shared library loaded.
     c_sha256 : str
-        SHA-256 of the generated C file it was built from.
+        SHA-256 over the names and SHA-256 of the generated C units it was built from.
     """
 
-    def __init__(self, generated_dir=None, derive_dir=None, verify=True):
+    def __init__(self, generated_dir=None, derive_dir=None, verify=True, build_dir=None):
         gen, derive = _locate() if generated_dir is None else (Path(generated_dir), derive_dir)
         self.manifest, name, functions, files, contract = _read_manifest(gen)
         differ = contract_mismatch(contract)
@@ -181,33 +110,64 @@ class Library:
         if derive is not None and self.manifest.get("source_hash") != source_hash(derive):
             raise GeneratedCodeError(
                 "generated/ is stale: derive/ has changed since it was generated; run `make derive`")
-        for fname in (f"{name}.c", f"{name}.h"):
+        units = [f for f in files if f.endswith(".c")]
+        for fname in [f"{name}.h", *units] if units else [f"{name}.h", f"{name}.c"]:
             path = gen / fname
             if not path.is_file():
                 raise GeneratedCodeError(f"generated model missing: no {path}; run `make derive`")
             if _sha256(path) != files.get(fname, {}).get("sha256"):
                 raise GeneratedCodeError(f"{path} does not match the manifest (edited by hand?); run `make derive`")
-        c_file = gen / f"{name}.c"
-        self.c_sha256 = _sha256(c_file)
-        self.path = build_shared_library(c_file)
+        self._name, self._files, self._gen = name, files, gen
+        runtime = [gen / f for f in units if not files[f].get("derivatives")]
+        key = "".join(f"{c.name}:{_sha256(c)}\n" for c in sorted(runtime))
+        self.c_sha256 = hashlib.sha256(key.encode()).hexdigest()
+        # a checkout's build/model holds the build `make` made at install (searched first)
+        self._where = {"out_dir": build_dir, "prebuilt": [gen.parent / "build" / "model"]}
+        self.path = self._build(runtime, name, "the model", "runtime")
         self._functions, self._cache = {}, {}
-        self._derivatives = {}
-        try:
-            for fname in functions:
-                self._functions[fname] = ca.external(fname, str(self.path))
-            for dname in self.manifest.get("derivatives", {}):
-                self._derivatives[dname] = ca.external(dname, str(self.path))
-        except RuntimeError as exc:
-            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else "unknown error"
-            raise GeneratedCodeError(
-                f"the compiled model {self.path} failed to load ({msg}); delete it and rerun") from None
+        self._derivatives, self._derivative_path = {}, None
+        self._functions = self._load(self.path, functions)
         if verify:
             self.verify()
 
+    def _build(self, c_files, name, label, kind):
+        kops = [self._files[c.name].get("n_instructions", 0) / 1000 for c in c_files]
+        return build_library(c_files, name, label=label, kops=kops, kind=kind, **self._where)
+
+    def _load(self, path, names):
+        """``{name: casadi.external}`` of ``names`` in the library ``path``."""
+        try:
+            return {n: ca.external(n, str(path)) for n in names}
+        except RuntimeError as exc:
+            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else "unknown error"
+            raise GeneratedCodeError(
+                f"the compiled model {path} failed to load ({msg}); delete it and rerun") from None
+
+    def derivative_library_path(self):
+        """The library of every unit, derivative code included: built (once) on first call, then verified.
+
+        CasADi finds ``adj1_NAME`` and ``fwd1_adj1_NAME`` in the library of ``NAME``, so this
+        library holds the runtime units too (their cached objects are linked, not recompiled).
+        """
+        if self._derivative_path is None:
+            units = [self._gen / f for f in self._files if f.endswith(".c")]
+            path = self._build(units, f"{self._name}_derivatives", "the derivative code", "derivatives")
+            derivatives = self.manifest.get("derivatives", {})
+            funcs = self._load(path, [*dict.fromkeys(e["of"] for e in derivatives.values()), *derivatives])
+            self._check(path, [(n, e, funcs[n]) for n, e in derivatives.items()])
+            self._derivatives, self._derivative_path = funcs, path
+        return self._derivative_path
+
     def verify(self, rtol=1e-9):
-        """Compare every function's (and derivative function's) output at the manifest's check inputs."""
+        """Compare every function's output at the manifest's check inputs (the derivative code's once built)."""
         entries = [(n, e, self._functions[n]) for n, e in self.manifest["functions"].items()]
-        entries += [(n, e, self._derivatives[n]) for n, e in self.manifest.get("derivatives", {}).items()]
+        self._check(self.path, entries, rtol)
+        if self._derivative_path is not None:
+            derivatives = self.manifest.get("derivatives", {})
+            self._check(self._derivative_path, [(n, e, self._derivatives[n]) for n, e in derivatives.items()], rtol)
+
+    @staticmethod
+    def _check(path, entries, rtol=1e-9):
         for fname, entry, f in entries:
             chk = entry["check"]
             ins = [np.reshape(v, (s["shape"][0], s["shape"][1]), order="F")
@@ -219,7 +179,7 @@ class Library:
                 if not np.allclose(got, want, rtol=rtol, atol=1e-12 * (1 + np.max(np.abs(want), initial=0))):
                     raise GeneratedCodeError(
                         f"compiled function {fname} disagrees with its manifest check values "
-                        f"(library {self.path}); run `make derive` and rebuild")
+                        f"(library {path}); run `make derive` and rebuild")
 
     def cached(self, key, build):
         """A derived object (a mapped function, a composed loop) built once per ``key`` for this library."""
@@ -280,7 +240,8 @@ class Library:
                 raise InvalidInput(f"{name} has no derivative code (differentiable: {known}); "
                                    f"evaluate it through Delta().library[{name!r}]")
             raise InvalidInput(f"no compiled function {name!r}; differentiable: {known}")
-        return self._functions[name]
+        self.derivative_library_path()
+        return self._derivatives[name]
 
 
 class BufferedFunction:

@@ -12,8 +12,9 @@ OUT ?= mass_matrix
 
 all: $(OUT)
 
-$(OUT): mass_matrix.c $(GENERATED)/deltactl_model.c $(GENERATED)/deltactl_model.h
-	$(CC) $(CFLAGS) $(STRICT) -I$(GENERATED) mass_matrix.c $(GENERATED)/deltactl_model.c -lm -o $(OUT)
+# mass_matrix calls one function, defined in the robot unit: that unit is all it compiles.
+$(OUT): mass_matrix.c $(GENERATED)/deltactl_model_robot.c $(GENERATED)/deltactl_model.h
+	$(CC) $(CFLAGS) $(STRICT) -I$(GENERATED) mass_matrix.c $(GENERATED)/deltactl_model_robot.c -lm -o $(OUT)
 
 run: $(OUT)
 	$(abspath $(OUT))
@@ -22,18 +23,17 @@ run: $(OUT)
 PREFIX ?= ../build/install
 OUT_DIR ?= .
 PC = PKG_CONFIG_PATH=$(abspath $(PREFIX))/lib/pkgconfig pkg-config
-RPATH = -Wl,-rpath,$(abspath $(PREFIX))/lib
 INSTALLED := $(addprefix $(OUT_DIR)/,dynamics dynamics_f32 ctc_loop no_heap libcount_alloc.so)
 
 installed: $(INSTALLED)
 
 $(OUT_DIR)/dynamics: dynamics.c
 	$(CC) $(CFLAGS) $(STRICT) $$($(PC) --cflags deltactl_model) dynamics.c \
-	  $$($(PC) --libs deltactl_model) $(RPATH) -o $@
+	  $$($(PC) --libs deltactl_model) -o $@
 
 $(OUT_DIR)/dynamics_f32: dynamics.c
 	$(CC) $(CFLAGS) $(STRICT) $$($(PC) --cflags deltactl_model_f32) dynamics.c \
-	  $$($(PC) --libs deltactl_model_f32) $(RPATH) -o $@
+	  $$($(PC) --libs deltactl_model_f32) -o $@
 
 # The control loop links the static library (no shared-library calls in the timed loop).
 $(OUT_DIR)/ctc_loop: ctc_loop.c
@@ -42,7 +42,7 @@ $(OUT_DIR)/ctc_loop: ctc_loop.c
 
 $(OUT_DIR)/no_heap: no_heap.c
 	$(CC) $(CFLAGS) $(STRICT) $$($(PC) --cflags deltactl_model) no_heap.c \
-	  $$($(PC) --libs deltactl_model) -pthread $(RPATH) -o $@
+	  $$($(PC) --libs deltactl_model) -pthread -o $@
 
 $(OUT_DIR)/libcount_alloc.so: count_alloc.c
 	$(CC) -O2 -fPIC -shared -Wall -Wextra -Werror count_alloc.c -o $@

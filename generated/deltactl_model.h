@@ -160,6 +160,14 @@
  *   control_actc: 4, 2, 0, 0
  *   step_actc: 8, 2, 0, 0
  *   block_actc: 18, 4, 0, 701
+ *
+ * Source files (compile those that define the functions you call, or all):
+ *   deltactl_model_robot.c: 27 functions
+ *   deltactl_model_loops_a.c: 6 functions
+ *   deltactl_model_loops_b.c: 6 functions
+ *   deltactl_model_loops_c.c: 5 functions
+ *   deltactl_model_derivatives_1.c: 22 functions, derivative code
+ *   deltactl_model_derivatives_2.c: 4 functions, derivative code
  */
 /*
  * Derivative code, found by casadi.external by name: adj1_NAME (one adjoint direction:

@@ -8,7 +8,8 @@ silently.  A mutation under ``derive/`` regenerates the scratch copy's ``generat
 (``PYTHONHASHSEED=0 python -m derive generated``) before its tests run, so the compiled
 model carries the bug.  The tests run with the real tree's virtual environment, with
 ``PYTHONPATH`` pointing at the scratch copy and ``DELTACTL_CACHE_DIR`` in a temporary
-folder, each mutation under a time limit.
+folder seeded with the real tree's compiled units (so only the units a mutation changes
+are compiled), each mutation under a time limit.
 
 A mutation is *caught* when at least one of its tests fails (or errors); the table names
 them.  The unmutated copy runs every listed test first: they must pass there, or a
@@ -114,7 +115,11 @@ def environment(copy, cache):
 
 
 def seed_cache(cache):
-    """Put the real tree's verified build in ``cache`` (a mutation outside derive/ needs no compile)."""
+    """Put the real tree's verified builds in ``cache``: every unit's object and the libraries.
+
+    The cache is keyed by each unit's hash, so a mutation outside derive/ compiles nothing
+    and one under derive/ compiles only the units its regenerated C changes (then links).
+    """
     code = "from deltactl.library import load_library; print(load_library().path)"
     proc = subprocess.run([str(PYTHON), "-c", code], cwd=ROOT, capture_output=True, text=True,
                           env={k: v for k, v in os.environ.items() if k != "DELTACTL_GENERATED_DIR"})
@@ -122,8 +127,9 @@ def seed_cache(cache):
         raise SystemExit(f"cannot load the real tree's model: {proc.stderr.strip()}")
     lib = Path(proc.stdout.strip().splitlines()[-1])
     cache.mkdir(parents=True, exist_ok=True)
-    for f in (lib, lib.with_name(lib.name + ".sha256")):
-        shutil.copy2(f, cache / f.name)
+    for f in lib.parent.iterdir():
+        if f.suffix in (".o", ".so", ".sha256"):
+            shutil.copy2(f, cache / f.name)
 
 
 def check_imports(copy, env):
@@ -171,10 +177,9 @@ def one(m, work, keep):
         apply(copy, m)
     check_imports(copy, env)
     note = ""
+    seed_cache(cache)
     if m.derive:
         note = derive(copy, env)
-    else:
-        seed_cache(cache)
     if note:  # the derive stage's own checks refused the mutated model
         status, failed = "caught", [note]
     else:

@@ -14,18 +14,21 @@ EXAMPLES = ROOT / "examples"
 STRICT = ["-O2", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
 
 
+#: Where ``make test`` builds the example before the tests start (examples/Makefile's command).
+BUILT = ROOT / "build" / "examples" / "mass_matrix"
+
+
 @pytest.fixture(scope="module")
-def binary(tmp_path_factory):
-    """examples/mass_matrix.c compiled by gcc from the examples dir into a tmp dir (~7 s)."""
-    gcc = shutil.which("gcc")
-    assert gcc, "gcc is needed to build the C example"
-    out = tmp_path_factory.mktemp("c_example") / "mass_matrix"
-    cmd = [gcc, *STRICT, "-I../generated", "mass_matrix.c", "../generated/deltactl_model.c", "-lm",
-           "-o", str(out)]
-    proc = subprocess.run(cmd, cwd=EXAMPLES, capture_output=True, text=True, timeout=600)
+def binary():
+    """examples/mass_matrix.c built by examples/Makefile (gcc, strict C99) with the robot unit of the
+    generated C, into build/examples: ``make test`` builds it first, so here make finds it up to date."""
+    assert shutil.which("gcc"), "gcc is needed to build the C example"
+    BUILT.parent.mkdir(parents=True, exist_ok=True)
+    cmd = ["make", "-s", "-C", str(EXAMPLES), "CC=gcc", f"OUT={BUILT}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, f"$ {shlex.join(cmd)}\n{proc.stderr}"
     assert proc.stderr == "", proc.stderr  # not even a note
-    return out
+    return BUILT
 
 
 def _run(binary, *args):
@@ -80,7 +83,7 @@ def test_makefile_builds_with_strict_flags_and_relative_paths():
     lines = [ln for ln in proc.stdout.splitlines() if "mass_matrix.c" in ln]
     assert len(lines) == 1, proc.stdout
     argv = shlex.split(lines[0])
-    for flag in STRICT + ["-I../generated", "../generated/deltactl_model.c", "-lm"]:
+    for flag in STRICT + ["-I../generated", "../generated/deltactl_model_robot.c", "-lm"]:
         assert flag in argv, f"{flag} missing from the Makefile's build command: {lines[0]}"
     assert argv[argv.index("-o") + 1] == "mass_matrix"
     makefile = (EXAMPLES / "Makefile").read_text()

@@ -1,6 +1,5 @@
 """A non-editable install works outside the checkout: generated/ is packaged as deltactl/generated."""
 
-import hashlib
 import json
 import math
 import os
@@ -11,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tests import ROOT
+from tests import ROOT, seed_cache
 
 #: Local state of a checkout that is not part of the source tree.
 _NOT_SOURCE = shutil.ignore_patterns(".git", ".venv", "build", "*.egg-info", "results", "__pycache__",
@@ -65,14 +64,7 @@ def installed(tmp_path_factory, robot):
     _pip_install(src, target)
     cache.mkdir()
     work.mkdir()
-    c_file = target / "deltactl" / "generated" / "deltactl_model.c"
-    if c_file.is_file():
-        digest = hashlib.sha256(c_file.read_bytes()).hexdigest()[:16]
-        if digest in robot.library.path.name:  # the build and its digest file, or the loader rebuilds
-            lib = cache / f"libdeltactl_model-{digest}.so"
-            shutil.copy(robot.library.path, lib)
-            shutil.copy(robot.library.path.with_name(robot.library.path.name + ".sha256"),
-                        lib.with_name(lib.name + ".sha256"))
+    seed_cache(cache, robot.library)  # keyed by the units' hashes: the installed copy's are the checkout's
     return target, cache, work
 
 
@@ -87,7 +79,9 @@ def _run(installed, code):
 def test_installed_package_contains_generated_model(installed):
     target, _, _ = installed
     gen = target / "deltactl" / "generated"
-    for name in ("deltactl_model.c", "deltactl_model.h", "manifest.json"):
+    names = [p.name for p in (ROOT / "generated").iterdir() if p.is_file()]
+    assert "deltactl_model_robot.c" in names and "deltactl_model.h" in names
+    for name in names:
         assert (gen / name).is_file(), f"{name} not packaged in deltactl/generated"
         assert (gen / name).read_bytes() == (ROOT / "generated" / name).read_bytes()
     assert not (target / "derive").exists(), "derive/ is a build-time tool and must not be installed"
@@ -103,7 +97,7 @@ def test_installed_package_runs_outside_checkout(installed):
     assert Path(out["file"]).resolve().is_relative_to(target.resolve()), out["file"]
     assert not Path(out["file"]).resolve().is_relative_to(ROOT), "imported the checkout, not the install"
     assert Path(out["library"]).parent == cache
-    assert set(out["generated"]) >= {"deltactl_model.c", "deltactl_model.h", "manifest.json"}
+    assert set(out["generated"]) >= {"deltactl_model_robot.c", "deltactl_model.h", "manifest.json"}
     repo_manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())
     assert out["manifest_hash"] == repo_manifest["source_hash"]
     assert not out["derive_importable"]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from deltactl.cli import main
-from tests import ROOT
+from tests import ROOT, seed_cache
 
 
 def cli(args, capsys, code=None):
@@ -254,13 +254,9 @@ def test_no_compiler_when_one_is_needed(here, capsys, monkeypatch):
 
 
 def test_damaged_cached_library_is_rebuilt(here, capsys, monkeypatch, robot, fake_compiler):
-    import hashlib
-
     gen = _generated_copy(here)
-    cache = here / "cache"
-    cache.mkdir()
-    digest = hashlib.sha256((gen / "deltactl_model.c").read_bytes()).hexdigest()[:16]
-    lib = cache / f"libdeltactl_model-{digest}.so"
+    cache = seed_cache(here / "cache", robot.library)
+    lib = cache / robot.library.path.name
     lib.write_bytes(b"not a shared library")
     (cache / (lib.name + ".sha256")).write_text("0" * 64 + "\n")  # a digest it does not match
     cc, log = fake_compiler(here)

@@ -9,15 +9,23 @@ import numpy as np
 import pytest
 
 from deltactl import Params
+from deltactl._build import library_path
 from deltactl.library import GeneratedCodeError, Library, build_shared_library
-from tests import ROOT
+from tests import ROOT, seed_cache
 
 NAME = "deltactl_model"
+#: The unit holding ``gravity`` (the one the corrupted-constant test edits).
+UNIT = f"{NAME}_robot.c"
 
 
-def _lib_name(c_file):
-    """The cache file name the loader uses for ``c_file`` (keyed by its hash)."""
-    return f"lib{c_file.stem}-{hashlib.sha256(c_file.read_bytes()).hexdigest()[:16]}.so"
+def _runtime_units(gen):
+    man = json.loads((gen / "manifest.json").read_text())
+    return [gen / f for f, e in man["files"].items() if f.endswith(".c") and not e["derivatives"]]
+
+
+def _lib_name(gen):
+    """The cache file name the loader uses for the runtime library of ``gen`` (keyed by its units' hashes)."""
+    return library_path(_runtime_units(gen), NAME, ".").name
 
 
 @pytest.fixture
@@ -45,12 +53,7 @@ def tree(tmp_path, monkeypatch):
 def prebuilt(tree, robot):
     """``tree`` with the session's compiled library placed in the tmp cache (no compile needed)."""
     gen, der, cache = tree
-    c_file = gen / f"{NAME}.c"
-    if hashlib.sha256(c_file.read_bytes()).hexdigest()[:16] in robot.library.path.name:
-        so = cache / _lib_name(c_file)  # the build and its digest file, or the loader rebuilds
-        shutil.copy(robot.library.path, so)
-        digest = robot.library.path.with_name(robot.library.path.name + ".sha256")
-        shutil.copy(digest, so.with_name(so.name + ".sha256"))
+    seed_cache(cache, robot.library)
     return tree
 
 
@@ -77,8 +80,8 @@ def test_missing_manifest(tree):
 
 def test_missing_c_file(tree):
     gen, der, _ = tree
-    (gen / f"{NAME}.c").unlink()
-    with pytest.raises(GeneratedCodeError, match=rf"missing.*{NAME}\.c.*`make derive`"):
+    (gen / UNIT).unlink()
+    with pytest.raises(GeneratedCodeError, match=rf"missing.*{UNIT}.*`make derive`"):
         Library(generated_dir=gen, derive_dir=der)
 
 
@@ -156,9 +159,10 @@ def test_manifest_with_other_state_layout(tree):
 
 def test_hand_edited_c_file_is_refused(tree):
     gen, _, cache = tree
-    c_file = gen / f"{NAME}.c"
-    c_file.write_text(c_file.read_text().replace("1.0000000000000001e-09", "1.0000000000000001e-03", 1))
-    with pytest.raises(GeneratedCodeError, match=r"deltactl_model\.c does not match the manifest.*`make derive`"):
+    c_file = gen / UNIT
+    text = c_file.read_text()
+    c_file.write_text(text.replace("\n}\n", "\n}\n/* edited */\n", 1))
+    with pytest.raises(GeneratedCodeError, match=r"deltactl_model_robot\.c does not match the manifest.*`make derive`"):
         Library(generated_dir=gen, derive_dir=None)
     assert not list(cache.iterdir()), "nothing may be built from a refused C file"
 
@@ -179,10 +183,12 @@ def _corrupt_constant(c_file, fname):
     return old, new
 
 
-def test_corrupted_c_constant_is_caught_by_verification(tree):
-    """One constant changed in ``gravity``: it compiles, loads, and fails its manifest check (~7 s build)."""
-    gen, _, cache = tree
-    old, new = _corrupt_constant(gen / f"{NAME}.c", "gravity")
+def test_corrupted_c_constant_is_caught_by_verification(prebuilt):
+    """One constant changed in ``gravity``: its unit compiles (the others are cached), loads, and fails
+    its manifest check (the robot unit alone, 6 s of CPU at -O3)."""
+    gen, _, cache = prebuilt
+    before = set(cache.glob("*.so"))
+    old, new = _corrupt_constant(gen / UNIT, "gravity")
     assert old != new
     _rehash(gen)
     with pytest.raises(GeneratedCodeError, match=r"compiled function gravity disagrees") as exc:
@@ -190,8 +196,9 @@ def test_corrupted_c_constant_is_caught_by_verification(tree):
     assert "make derive" in str(exc.value)
     # It was really built by the system compiler (and only into the tmp cache), with its digest file,
     # and everything else still verifies.
-    built = list(cache.glob("*.so"))
-    assert [p.name for p in built] == [_lib_name(gen / f"{NAME}.c")]
+    built = list(set(cache.glob("*.so")) - before)
+    assert [p.name for p in built] == [_lib_name(gen)]
+    assert len(list(cache.glob(f"{UNIT[:-2]}-*.o"))) == 2  # the checkout's unit and the corrupted one
     digest = (cache / (built[0].name + ".sha256")).read_text().strip()
     assert digest == hashlib.sha256(built[0].read_bytes()).hexdigest()
     lib = Library(generated_dir=gen, derive_dir=None, verify=False)
@@ -203,7 +210,7 @@ def test_corrupted_c_constant_is_caught_by_verification(tree):
 
 def test_c_that_does_not_compile(tree):
     gen, _, cache = tree
-    c_file = gen / f"{NAME}.c"
+    c_file = gen / UNIT
     c_file.write_text("#error this generated file is broken\n" + c_file.read_text())
     _rehash(gen)
     with pytest.raises(GeneratedCodeError, match=r"failed to build .*#error.*`make derive`"):
@@ -234,10 +241,7 @@ def test_damaged_cached_library_is_rebuilt_not_loaded(prebuilt, damage, monkeypa
     compiler into the cache is ``test_corrupted_c_constant_is_caught_by_verification``.
     """
     gen, der, cache = prebuilt
-    c_file = gen / f"{NAME}.c"
-    so = cache / _lib_name(c_file)
-    if not so.exists():
-        build_shared_library(c_file)
+    so = cache / _lib_name(gen)
     good = so.read_bytes()
     data = bytearray(good)
     if damage == "truncate":
@@ -256,12 +260,11 @@ def test_damaged_cached_library_is_rebuilt_not_loaded(prebuilt, damage, monkeypa
 
 def test_library_that_matches_its_digest_but_does_not_load(tree):
     gen, der, cache = tree
-    c_file = gen / f"{NAME}.c"
-    so = cache / _lib_name(c_file)
+    so = cache / _lib_name(gen)
     junk = b"\x7fELF this is not a shared library" + bytes(range(256))
     so.write_bytes(junk)
     (cache / (so.name + ".sha256")).write_text(hashlib.sha256(junk).hexdigest() + "\n")
-    assert build_shared_library(c_file) == so  # the loader takes it as a verified build
+    assert build_shared_library(_runtime_units(gen), name=NAME) == so  # the loader takes it as a verified build
     with pytest.raises(GeneratedCodeError, match=r"failed to load") as exc:
         Library(generated_dir=gen, derive_dir=der)
     assert str(so) in str(exc.value)

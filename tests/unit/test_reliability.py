@@ -99,7 +99,7 @@ def test_cache_errors_name_the_variable(tmp_path, capsys, monkeypatch):
     blocker.write_text("")
     monkeypatch.setenv("DELTACTL_CACHE_DIR", str(blocker / "cache"))
     with pytest.raises(library.GeneratedCodeError, match="set by DELTACTL_CACHE_DIR"):
-        library.build_shared_library(library._locate()[0] / "deltactl_model.c")
+        library.build_shared_library(library._locate()[0] / "deltactl_model_robot.c")
 
 
 def test_a_broken_compiler_is_named_not_blamed_on_derive(tmp_path, monkeypatch):
@@ -108,7 +108,7 @@ def test_a_broken_compiler_is_named_not_blamed_on_derive(tmp_path, monkeypatch):
     monkeypatch.setenv("DELTACTL_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", "false")
     with pytest.raises(library.GeneratedCodeError, match=r"the C compiler 'false' failed to build"):
-        library.build_shared_library(library._locate()[0] / "deltactl_model.c")
+        library.build_shared_library(library._locate()[0] / "deltactl_model_robot.c")
 
 
 def test_numpy_scalars_are_numbers(robot):
