@@ -23,6 +23,7 @@ from tests.c_build import EXAMPLES, ROOT, CModel, compile_c, install, parse_name
 
 MANIFEST = json.loads((ROOT / "generated" / "manifest.json").read_text())
 FUNCTIONS = list(MANIFEST["functions"])
+MANIFEST_UNITS = [f for f in MANIFEST["files"] if f.endswith(".c")]
 VERSION = re.search(r'^version = "(.+)"', (ROOT / "pyproject.toml").read_text(), re.M).group(1)
 SOVERSION = VERSION.split(".")[0]
 HEAP = {"malloc", "calloc", "realloc", "free", "reallocarray", "aligned_alloc", "posix_memalign", "memalign",
@@ -47,12 +48,15 @@ def _lib(prefix, name="deltactl_model"):
 
 def test_make_lib_uses_the_strict_flags_and_relative_paths():
     proc = run(["make", "--no-print-directory", "-n", "-B", "lib"], cwd=ROOT)
-    compiles = [shlex.split(ln) for ln in proc.stdout.splitlines() if " -c generated/deltactl_model.c" in ln]
-    assert len(compiles) == 2, proc.stdout
+    compiles = [shlex.split(ln) for ln in proc.stdout.splitlines() if " -c generated/deltactl_model_" in ln]
+    units = MANIFEST_UNITS
+    assert len(units) >= 4 and len(compiles) == 2 * len(units), proc.stdout  # every unit, both precisions
     for argv in compiles:
         for flag in ("-O3", "-fPIC", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"):
             assert flag in argv
-    assert sum("-Dcasadi_real=float" in argv for argv in compiles) == 1
+    for unit in units:
+        mine = [argv for argv in compiles if f"generated/{unit}" in argv]
+        assert len(mine) == 2 and sum("-Dcasadi_real=float" in argv for argv in mine) == 1, unit
     assert str(ROOT) not in proc.stdout and "/work" not in proc.stdout and "/home" not in proc.stdout
     assert f"-soname,libdeltactl_model.so.{SOVERSION}" in proc.stdout
 
@@ -74,7 +78,9 @@ def test_installed_tree(prefix):
     assert {p.name for p in cmake.iterdir()} == {"deltactl_modelConfig.cmake", "deltactl_modelConfigVersion.cmake"}
     assert str(prefix) not in (cmake / "deltactl_modelConfig.cmake").read_text()  # relocatable
     assert pkg_config(prefix, "--modversion", "deltactl_model") == [VERSION]
-    assert pkg_config(prefix, "--libs", "deltactl_model") == [f"-L{prefix}/lib", "-ldeltactl_model"]
+    # the rpath: a binary linked by these flags runs with no LD_LIBRARY_PATH (tests/e2e/test_readme_c.py)
+    assert pkg_config(prefix, "--libs", "deltactl_model") == [f"-L{prefix}/lib", f"-Wl,-rpath,{prefix}/lib",
+                                                              "-ldeltactl_model"]
     assert "-lm" in pkg_config(prefix, "--static", "--libs", "deltactl_model")
     assert "-Dcasadi_real=float" in pkg_config(prefix, "--cflags", "deltactl_model_f32")
 
@@ -94,9 +100,10 @@ def test_exported_symbols_are_the_api(prefix):
 
 
 def test_no_allocator_among_the_undefined_symbols(prefix):
-    """``nm -u``: the objects and libraries reference libm and memset only, no allocator."""
-    for path in (ROOT / "build" / "obj" / "deltactl_model.o", ROOT / "build" / "obj" / "deltactl_model_f32.o",
-                 _lib(prefix), _lib(prefix, "deltactl_model_f32")):
+    """``nm -u``: the objects (every unit, both precisions) and libraries reference libm and memset only."""
+    objects = sorted((ROOT / "build" / "obj").glob("*.o")) + sorted((ROOT / "build" / "obj" / "f32").glob("*.o"))
+    assert len(objects) == 2 * len(MANIFEST_UNITS), objects
+    for path in (*objects, _lib(prefix), _lib(prefix, "deltactl_model_f32")):
         out = run(["nm", "-u", path]).stdout
         undefined = {ln.split()[-1].split("@")[0] for ln in out.splitlines()
                      if ln.split()[0] == "U"}  # weak "w" entries: the C runtime's hooks
@@ -108,7 +115,7 @@ def test_no_allocator_among_the_undefined_symbols(prefix):
 def no_heap(prefix, tmp_path_factory):
     out = tmp_path_factory.mktemp("no_heap")
     exe = compile_c(out / "no_heap", ["no_heap.c"], pkg_config(prefix, "--cflags", "deltactl_model"),
-                    [*pkg_config(prefix, "--libs", "deltactl_model"), "-pthread", f"-Wl,-rpath,{prefix}/lib"])
+                    [*pkg_config(prefix, "--libs", "deltactl_model"), "-pthread"])
     shim = out / "libcount_alloc.so"
     run(["cc", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "count_alloc.c", "-o", shim], cwd=EXAMPLES)
     return exe, shim
@@ -173,7 +180,7 @@ def _check_dynamics(stdout, robot, rtol, measured=None, label=""):
 
 def test_pkg_config_consumer(prefix, robot, tmp_path, measured):
     exe = compile_c(tmp_path / "dynamics", ["dynamics.c"], pkg_config(prefix, "--cflags", "deltactl_model"),
-                    [*pkg_config(prefix, "--libs", "deltactl_model"), f"-Wl,-rpath,{prefix}/lib"])
+                    [*pkg_config(prefix, "--libs", "deltactl_model")])
     shared = _check_dynamics(run([exe]).stdout, robot, 1e-12, measured, "pkg-config")
     # The static library, linked through `pkg-config --static` (which adds -lm), gives the same bits.
     static = compile_c(tmp_path / "dynamics_static", ["dynamics.c"],
@@ -186,7 +193,7 @@ def test_pkg_config_consumer(prefix, robot, tmp_path, measured):
 
 def test_a_consumer_of_the_wrong_precision_is_refused(prefix, tmp_path):
     exe = compile_c(tmp_path / "mixed", ["dynamics.c"], pkg_config(prefix, "--cflags", "deltactl_model"),
-                    [*pkg_config(prefix, "--libs", "deltactl_model_f32"), f"-Wl,-rpath,{prefix}/lib"])
+                    [*pkg_config(prefix, "--libs", "deltactl_model_f32")])
     proc = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1 and proc.stdout == ""
     assert proc.stderr.count("\n") == 1 and "casadi_real" in proc.stderr
