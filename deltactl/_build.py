@@ -29,7 +29,7 @@ CFLAGS = ("-O3", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror")
 _COMPILE = tuple(f for f in CFLAGS if f != "-shared") + ("-c",)
 #: Compile time per 1000 operations on one core (s): gcc -O3 of the runtime units, and the
 #: derivative units (compiled at -O0 by their pragmas); measured on a quiet core, rounded up.
-SECONDS_PER_KOP = {"runtime": 0.45, "derivatives": 0.08}
+SECONDS_PER_KOP = {"runtime": 0.45, "derivatives": 0.09}
 
 
 def sha256(path):

@@ -17,6 +17,27 @@ def robot(params):
     return Delta(params)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def session_cache(robot, tmp_path_factory):
+    """A cache for the session holding the compiled units (``make test`` builds them in build/model).
+
+    Tests that load a copy of generated/ (no build/model beside it) or run the CLI in a
+    subprocess find every unit there, so none compiles the model inside its time limit.
+    """
+    import os
+
+    from tests import seed_cache
+
+    cache = seed_cache(tmp_path_factory.mktemp("cache"), robot.library)
+    old = os.environ.get("DELTACTL_CACHE_DIR")
+    os.environ["DELTACTL_CACHE_DIR"] = str(cache)
+    yield cache
+    if old is None:
+        os.environ.pop("DELTACTL_CACHE_DIR", None)
+    else:
+        os.environ["DELTACTL_CACHE_DIR"] = old
+
+
 @pytest.fixture
 def fake_compiler(robot):
     """``fake_compiler(folder) -> (cc, log)``: a ``CC`` that "builds" by copying the session's library.
