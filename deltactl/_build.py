@@ -1,4 +1,4 @@
-"""Compile the generated C units in parallel, each cached by its hash, and link them into one library.
+"""Compile the generated C units in parallel, each cached by its hash; link them into a library.
 
 Each unit (``generated/deltactl_model_*.c``) compiles to an object named by the unit's
 SHA-256 (``deltactl_model_robot-<hash>.o``), so a change to one unit recompiles that unit
@@ -24,7 +24,7 @@ from .errors import GeneratedCodeError
 
 __all__ = ["CFLAGS", "build_library", "cache_dir", "estimate_seconds"]
 
-#: Strict flags every build of the generated C must pass (objects add ``-c``, the link ``-shared``).
+#: Strict flags every build of the generated C must pass (objects add ``-c``, links ``-shared``).
 CFLAGS = ("-O3", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror")
 _COMPILE = tuple(f for f in CFLAGS if f != "-shared") + ("-c",)
 #: Compile time per 1000 operations on one core (s): gcc -O3 of the runtime units, and the
@@ -52,17 +52,23 @@ def compiler():
     if cc:
         if shutil.which(cc):
             return cc
-        raise GeneratedCodeError(f"the C compiler CC={cc!r} was not found; install gcc or set CC to a compiler")
+        raise GeneratedCodeError(
+            f"the C compiler CC={cc!r} was not found; install gcc or set CC to a compiler"
+        )
     for name in ("cc", "gcc", "clang"):
         if shutil.which(name):
             return name
-    raise GeneratedCodeError("no C compiler found to build the generated model: install gcc (or set CC)")
+    raise GeneratedCodeError(
+        "no C compiler found to build the generated model: install gcc (or set CC)"
+    )
 
 
 def cache_error(out_dir, origin, exc):
     where = f"the cache {out_dir}" + (f" (set by {origin})" if origin else "")
-    return GeneratedCodeError(f"cannot build the compiled model into {where}: {exc.strerror or exc}; "
-                              "set DELTACTL_CACHE_DIR to a writable folder")
+    return GeneratedCodeError(
+        f"cannot build the compiled model into {where}: {exc.strerror or exc}; "
+        "set DELTACTL_CACHE_DIR to a writable folder"
+    )
 
 
 def verified(path):
@@ -87,7 +93,9 @@ def estimate_seconds(kops, kind="runtime", jobs=None):
     if not kops:
         return 0
     jobs = jobs or min(len(kops), os.cpu_count() or 1)
-    free = max(1.0, (os.cpu_count() or 1) - os.getloadavg()[0]) if hasattr(os, "getloadavg") else jobs
+    free = (
+        max(1.0, (os.cpu_count() or 1) - os.getloadavg()[0]) if hasattr(os, "getloadavg") else jobs
+    )
     rate = SECONDS_PER_KOP[kind]
     return math.ceil(rate * max(sum(kops) / min(jobs, free), max(kops))) + 1
 
@@ -103,12 +111,14 @@ def _commit(tmp, dest):
 
 def _failed(cc, what, proc):
     first = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}, no output"])[0]
-    return GeneratedCodeError(f"the C compiler {cc!r} failed to build {what} ({first}); check the compiler "
-                              "(or set CC), or run `make derive` if the generated C is damaged")
+    return GeneratedCodeError(
+        f"the C compiler {cc!r} failed to build {what} ({first}); check the compiler "
+        "(or set CC), or run `make derive` if the generated C is damaged"
+    )
 
 
 def _run_all(cmds):
-    """Run ``[(key, cmd)]``, as many at a time as there are cores; ``(key, result)`` of the first failure.
+    """Run ``[(key, cmd)]``, as many at a time as there are cores; ``(key, result)`` of a failure.
 
     On a failure the commands still running are stopped (their output is discarded anyway).
     """
@@ -117,8 +127,12 @@ def _run_all(cmds):
         while pending or running:
             while pending and len(running) < jobs:
                 key, cmd = pending.pop(0)
-                err = tempfile.TemporaryFile("w+")  # a file, not a pipe: a long diagnostic cannot block
-                running.append((key, subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err), err))
+                err = tempfile.TemporaryFile(
+                    "w+"
+                )  # a file, not a pipe: a long diagnostic cannot block
+                running.append(
+                    (key, subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err), err)
+                )
             done = [r for r in running if r[1].poll() is not None]
             if not done:
                 time.sleep(0.02)
@@ -143,7 +157,7 @@ def object_path(c_file, out_dir):
 
 
 def adopt_objects(c_files, obj_dir, out_dir):
-    """Take ``obj_dir/<stem>.o`` (``make lib``'s, no older than its unit) as the cached object of each unit.
+    """Take ``obj_dir/<stem>.o`` (``make lib``'s, no older than its unit) as each unit's object.
 
     ``make`` compiles the units once, in parallel, for the C library; the loader's build then
     only links them.  Returns the number adopted.
@@ -161,9 +175,17 @@ def adopt_objects(c_files, obj_dir, out_dir):
     return n
 
 
-def build_library(c_files, name, out_dir=None, label="the model", kops=None, kind="runtime",
-                  prebuilt=(), announce=True):
-    """The library ``lib<name>-<key>.so`` of ``c_files``: found verified, or compiled (in parallel) and linked.
+def build_library(
+    c_files,
+    name,
+    out_dir=None,
+    label="the model",
+    kops=None,
+    kind="runtime",
+    prebuilt=(),
+    announce=True,
+):
+    """The library ``lib<name>-<key>.so`` of ``c_files``: found verified, or compiled and linked.
 
     Parameters
     ----------
@@ -217,18 +239,25 @@ def build_library(c_files, name, out_dir=None, label="the model", kops=None, kin
         raise cache_error(out_dir, origin, exc) from None
     t0 = time.perf_counter()
     if todo and announce:
-        ks = [k for c, k in zip(c_files, kops or [0] * len(c_files)) if any(c == t for t, _ in todo)]
-        print(f"deltactl: compiling {label} ({len(todo)} of {len(c_files)} parts in parallel), about "
-              f"{estimate_seconds(ks, kind)} s, once, into {out_dir.resolve()} "
-              "(not counted in the times reported)", file=sys.stderr, flush=True)
+        ks = [
+            k for c, k in zip(c_files, kops or [0] * len(c_files)) if any(c == t for t, _ in todo)
+        ]
+        print(
+            f"deltactl: compiling {label} ({len(todo)} of {len(c_files)} parts in parallel), "
+            f"about {estimate_seconds(ks, kind)} s, once, into {out_dir.resolve()} "
+            "(not counted in the times reported)",
+            file=sys.stderr,
+            flush=True,
+        )
     try:
         failed = _run_all([(c, [cc, *_COMPILE, str(c), "-o", t]) for (c, _), t in zip(todo, tmps)])
         if failed:
             raise _failed(cc, *failed)
         for (_, o), t in zip(todo, tmps):
             _commit(t, o)
-        proc = subprocess.run([cc, "-shared", *map(str, objs), "-o", tmps[-1], "-lm"], capture_output=True,
-                              text=True)
+        proc = subprocess.run(
+            [cc, "-shared", *map(str, objs), "-o", tmps[-1], "-lm"], capture_output=True, text=True
+        )
         if proc.returncode != 0:
             raise _failed(cc, lib.name, proc)
         _commit(tmps[-1], lib)

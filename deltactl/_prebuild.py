@@ -1,4 +1,4 @@
-"""``python -m deltactl._prebuild [--derivatives] [--into DIR]``: build the compiled model ahead of use.
+"""``python -m deltactl._prebuild [--derivatives] [--into DIR]``: build the model ahead of use.
 
 ``make`` runs it at install (``--into build/model``, the folder the loader searches before
 the cache) and before the tests (``--derivatives`` too), so no first command and no test
@@ -17,9 +17,15 @@ def main(argv=None):
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m deltactl._prebuild", description=main.__doc__)
-    ap.add_argument("--derivatives", action="store_true", help="also build the derivative code's library")
-    ap.add_argument("--into", help="build there instead of the cache (a folder the loader searches first)")
-    ap.add_argument("--objects", help="a folder of up-to-date objects of the units (make's build/obj) to link")
+    ap.add_argument(
+        "--derivatives", action="store_true", help="also build the derivative code's library"
+    )
+    ap.add_argument(
+        "--into", help="build there instead of the cache (a folder the loader searches first)"
+    )
+    ap.add_argument(
+        "--objects", help="a folder of up-to-date objects of the units (make's build/obj) to link"
+    )
     args = ap.parse_args(argv)
     from ._build import adopt_objects
     from .library import Library, _locate
@@ -35,8 +41,11 @@ def main(argv=None):
     except GeneratedCodeError as exc:
         print(f"deltactl: {exc}", file=sys.stderr)
         return 2
-    print(f"deltactl: compiled model ready in {time.perf_counter() - t0:.1f} s: "
-          + ", ".join(str(p) for p in paths), file=sys.stderr)
+    print(
+        f"deltactl: compiled model ready in {time.perf_counter() - t0:.1f} s: "
+        + ", ".join(str(p) for p in paths),
+        file=sys.stderr,
+    )
     return 0
 
 

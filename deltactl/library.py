@@ -64,7 +64,7 @@ def _locate():
 
 
 def build_shared_library(c_files, out_dir=None, name=None):
-    """Compile the C unit(s) ``c_files`` with :data:`CFLAGS` into the cache (unless a verified build exists).
+    """Compile the C unit(s) ``c_files`` with :data:`CFLAGS` into the cache (unless already built).
 
     Each unit compiles (in parallel) to an object cached by its hash, then they are linked
     into ``lib<name>-<key>.so`` (``name`` defaults to the first unit's stem); see
@@ -144,27 +144,30 @@ class Library:
                 f"the compiled model {path} failed to load ({msg}); delete it and rerun") from None
 
     def derivative_library_path(self):
-        """The library of every unit, derivative code included: built (once) on first call, then verified.
+        """The library of every unit, derivative code included: built on first call, then verified.
 
         CasADi finds ``adj1_NAME`` and ``fwd1_adj1_NAME`` in the library of ``NAME``, so this
         library holds the runtime units too (their cached objects are linked, not recompiled).
         """
         if self._derivative_path is None:
             units = [self._gen / f for f in self._files if f.endswith(".c")]
-            path = self._build(units, f"{self._name}_derivatives", "the derivative code", "derivatives")
+            path = self._build(units, f"{self._name}_derivatives", "the derivative code",
+                               "derivatives")
             derivatives = self.manifest.get("derivatives", {})
-            funcs = self._load(path, [*dict.fromkeys(e["of"] for e in derivatives.values()), *derivatives])
+            bases = dict.fromkeys(e["of"] for e in derivatives.values())
+            funcs = self._load(path, [*bases, *derivatives])
             self._check(path, [(n, e, funcs[n]) for n, e in derivatives.items()])
             self._derivatives, self._derivative_path = funcs, path
         return self._derivative_path
 
     def verify(self, rtol=1e-9):
-        """Compare every function's output at the manifest's check inputs (the derivative code's once built)."""
+        """Compare every function's output at the manifest's check inputs (derivatives once built)."""
         entries = [(n, e, self._functions[n]) for n, e in self.manifest["functions"].items()]
         self._check(self.path, entries, rtol)
         if self._derivative_path is not None:
             derivatives = self.manifest.get("derivatives", {})
-            self._check(self._derivative_path, [(n, e, self._derivatives[n]) for n, e in derivatives.items()], rtol)
+            entries = [(n, e, self._derivatives[n]) for n, e in derivatives.items()]
+            self._check(self._derivative_path, entries, rtol)
 
     @staticmethod
     def _check(path, entries, rtol=1e-9):

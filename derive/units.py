@@ -18,8 +18,14 @@ __all__ = ["RUNTIME_UNITS", "DERIVATIVE_UNITS", "assign_units"]
 #: The units every run needs, in build order; a closed-loop function goes by its controller.
 RUNTIME_UNITS = ("robot", "loops_a", "loops_b", "loops_c")
 #: The controllers (and the plant) of each loop unit, about equal in operation count.
-_LOOP_UNIT = {"ctc": "loops_a", "smc": "loops_a", "nnsmc": "loops_b", "pd": "loops_b",
-              "actc": "loops_c", "plant": "loops_c"}
+_LOOP_UNIT = {
+    "ctc": "loops_a",
+    "smc": "loops_a",
+    "nnsmc": "loops_b",
+    "pd": "loops_b",
+    "actc": "loops_c",
+    "plant": "loops_c",
+}
 _LOOP_PREFIXES = ("control_", "step_", "block_")
 #: Units of the derivative code, filled in order to about equal operation counts.
 DERIVATIVE_UNITS = ("derivatives_1", "derivatives_2")
@@ -31,9 +37,11 @@ def _loop_unit(name):
         return _LOOP_UNIT["plant"]
     for prefix in _LOOP_PREFIXES:
         if name.startswith(prefix):
-            ctrl = name[len(prefix):]
+            ctrl = name[len(prefix) :]
             if ctrl not in _LOOP_UNIT:
-                raise RuntimeError(f"{name}: controller {ctrl!r} has no unit in derive/units.py _LOOP_UNIT")
+                raise RuntimeError(
+                    f"{name}: controller {ctrl!r} has no unit in derive/units.py _LOOP_UNIT"
+                )
             return _LOOP_UNIT[ctrl]
     return None
 

@@ -1,4 +1,5 @@
-"""The README's C lines, run literally (parsed from README.md), build a binary that runs and prints a result.
+"""The README's C lines, run literally (parsed from README.md), build a binary that runs and
+prints a result.
 
 They run in bash from a scratch folder that links the checkout's Makefile, sources and
 ``build/`` (``make lib`` is up to date: ``make test`` builds it first), with ``HOME`` in a
@@ -25,7 +26,7 @@ def readme_c_lines():
     lines = block.splitlines()
     start = next(i for i, ln in enumerate(lines) if ln.startswith("make install"))
     end = next(i for i, ln in enumerate(lines) if ln.startswith("cc "))
-    return lines[start:end + 1]
+    return lines[start : end + 1]
 
 
 def test_readme_c_lines_build_a_binary_that_runs(tmp_path, robot):
@@ -37,12 +38,24 @@ def test_readme_c_lines_build_a_binary_that_runs(tmp_path, robot):
     (ROOT / "build").mkdir(exist_ok=True)
     for name in LINKED:
         (work / name).symlink_to(ROOT / name)
-    env = {k: v for k, v in os.environ.items() if k not in ("LD_LIBRARY_PATH", "PKG_CONFIG_PATH", "MAKEFLAGS")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("LD_LIBRARY_PATH", "PKG_CONFIG_PATH", "MAKEFLAGS")
+    }
     env["HOME"] = str(home)
-    proc = subprocess.run(["bash", "-euo", "pipefail", "-c", "\n".join(lines)], cwd=work, env=env,
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        ["bash", "-euo", "pipefail", "-c", "\n".join(lines)],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
-    assert (home / ".local" / "lib" / "libdeltactl_model.so").exists()  # installed under the temporary HOME
+    assert (
+        home / ".local" / "lib" / "libdeltactl_model.so"
+    ).exists()  # installed under the temporary HOME
     out = {}  # the program's lines ("name v1 v2 ..."), after make's
     for line in proc.stdout.splitlines():
         name, *vals = line.split() or [""]
