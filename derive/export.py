@@ -22,6 +22,7 @@ from deltactl.contract import (
 )
 
 from .derivatives import ORDER
+from .lockstep import write_lockstep
 from .registry import DOCS
 
 __all__ = ["export", "LIBRARY_NAME"]
@@ -239,6 +240,8 @@ def export(funcs, out_dir, derive_dir, derivatives=None):
     manifest["files"], work = _write_sources(funcs, out_dir, derivatives)
     for name, sizes in work.items():
         manifest["functions"][name]["work"] = sizes
+    # The closed-loop steps again, B runs at once (derive/lockstep.py), checked like them.
+    manifest["lockstep"] = write_lockstep(funcs, out_dir, manifest["functions"])
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     return manifest
 
