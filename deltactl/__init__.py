@@ -20,9 +20,10 @@ from deltactl.model.delta import Delta
 from deltactl.model.library import model_function
 from deltactl.model.params import Params
 from deltactl.simulation.horizon import Horizon
+from deltactl.simulation.batch import simulate_many
 from deltactl.simulation.runner import SimulationResult, simulate
 
-__all__ = ["Delta", "Params", "Horizon", "simulate", "model_function", "SimulationResult", "DeltactlError",
+__all__ = ["Delta", "Params", "Horizon", "simulate", "simulate_many", "model_function", "SimulationResult", "DeltactlError",
            "InvalidInput", "InvalidType", "GeneratedCodeError", "SimulationDiverged", "__version__"]
 
 

@@ -177,18 +177,30 @@ def run_batch(config, indices):
             f"this worker's compiled model (source hash {str(have)[:12]}) is not the one the sweep was "
             f"started with ({want[:12]}); install the same deltactl on every worker")
     ctrls = [make_controller(name) for name in config["controllers"]]
-    rows = []
+    samples = []
     for i in indices:
         d = draw_sample(config["seed"], i, config["mass_mismatch"], config["disturbance_scale"], config["payload"],
                         *(config.get(k, (0.0, 0.0)) for k in REAL_RANGES))
-        model, plant = sample_params(robot.params, d)
-        sensing = sample_sensing(config["seed"], i, d)
+        samples.append((i, d, *sample_params(robot.params, d), sample_sensing(config["seed"], i, d)))
+    lockstep = (plan.mode == "continuous" and config.get("engine", "lockstep") == "lockstep"
+                and all(s[4] is None for s in samples))
+    results = {ctrl.name: _lockstep(plan, ctrl, samples) if lockstep else None for ctrl in ctrls}
+    rows = []
+    for j, (i, d, model, plant, sensing) in enumerate(samples):
         for ctrl in ctrls:
-            res = run_horizon(plan, ctrl, model, disturbance=d["disturbance_scale"], params=plant, sensing=sensing)
+            res = results[ctrl.name][j] if lockstep else run_horizon(
+                plan, ctrl, model, disturbance=d["disturbance_scale"], params=plant, sensing=sensing)
             metrics = [float(res.metrics.get(k, math.nan)) for k in METRIC_KEYS]
             rows.append((int(i), ctrl.name, *(d[c] for c in DRAW_COLUMNS), *metrics,
                          0 if res.complete else 1, res.diverged_at))
     return rows
+
+
+def _lockstep(plan, ctrl, samples):
+    """The samples' runs of ``ctrl`` in lockstep batches (the continuous mode has no sensing)."""
+    from deltactl.simulation.batch import Run, run_many
+
+    return run_many(plan, ctrl, [Run(plant, model, d["disturbance_scale"]) for _, d, model, plant, _ in samples])
 
 
 def batches(samples, done, size):

@@ -15,8 +15,9 @@ from deltactl.validation import choice, integer, positive
 
 __all__ = ["run_sweep", "DEFAULT_BATCH_SIZE"]
 
-#: Largest number of samples in one batch (each batch runs every controller on each of its samples).
-DEFAULT_BATCH_SIZE = 20
+#: Largest number of samples in one batch (each batch runs every controller on each of its samples):
+#: four lockstep groups of 8 lanes (deltactl.simulation.lockstep.LANES).
+DEFAULT_BATCH_SIZE = 32
 _DRAWS = ("numpy.random.default_rng([seed, sample]): uniform factors of m1, m2, mP, I1, I2, "
           "then the disturbance scale, the payload (kg), the Coulomb friction (N m), the rotor inertia "
           "(kg m^2) and the angle noise (rad)")
@@ -197,6 +198,7 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
                    control_rate)
     config, record = _record(opt)
     out = Path(out)
+    _build_lockstep(config)
     done, new, run_s = _run(out, opt, config, record, progress)
     complete = len(done) == opt["samples"]
     csv_path = out / "samples.csv"
@@ -209,3 +211,13 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
                    elapsed_s=time.perf_counter() - t0, run_s=run_s,
                    files=[str(out / f) for f in store.SWEEP_FILES])
     return summary
+
+
+def _build_lockstep(config):
+    """Compile the lockstep loops the batches will use here, once, before any worker needs them."""
+    if config.get("mode", "continuous") == "continuous":
+        from deltactl.model.library import load_library
+        from deltactl.simulation.lockstep import lockstep_loop
+
+        for name in config["controllers"]:
+            lockstep_loop(load_library(), name)

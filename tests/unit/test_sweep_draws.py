@@ -95,14 +95,15 @@ def test_a_sweep_of_1e8_samples_starts_at_once_and_its_partial_summary_works(tmp
     assert not s["complete"] and s["done"] == s["new"] == sweep.DEFAULT_BATCH_SIZE
     assert s["samples_summarised"] == sweep.DEFAULT_BATCH_SIZE
     md = (tmp_path / "summary.md").read_text()
-    assert f"**Partial**: 20 of {10 ** 8} samples done" in md
+    assert f"**Partial**: {sweep.DEFAULT_BATCH_SIZE} of {10 ** 8} samples done" in md
     assert (tmp_path / "summary.png").stat().st_size > 0
     t0 = time.perf_counter()
     again = sweep.run_sweep(tmp_path, samples=10 ** 8, max_batches=1, scheduler="serial", duration=0.01,
                             controllers="ctc,nnsmc", batch_size=5, progress=False)
     assert time.perf_counter() - t0 < 20
-    assert again["done"] == 25 and again["new"] == 5
-    assert sorted(set(sweep.read_samples(tmp_path / "samples.csv")["sample"])) == list(range(25))
+    first = sweep.DEFAULT_BATCH_SIZE
+    assert again["done"] == first + 5 and again["new"] == 5
+    assert sorted(set(sweep.read_samples(tmp_path / "samples.csv")["sample"])) == list(range(first + 5))
 
 
 def test_numpy_scalars_are_accepted_wherever_numbers_are(tmp_path, monkeypatch):

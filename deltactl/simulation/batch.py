@@ -1,0 +1,298 @@
+"""Many closed-loop runs in lockstep: :func:`simulate_many` and :func:`run_many`.
+
+Runs of one controller over one horizon advance ``B`` at a time in the compiled lockstep
+loop (:mod:`deltactl.simulation.lockstep`), each in its own lane with its own robot, model,
+gains, torque limit and disturbance; Python is called once per chunk of a group, not per
+step.  Each lane's samples then take the path of :func:`~deltactl.simulation.runner.run_horizon`
+(divergence check, platform point, sink, metrics), so a result is the scalar engine's to
+within the vector math's rounding.  Only the continuous mode runs in lockstep.
+"""
+
+import dataclasses
+import time
+import types
+
+import numpy as np
+
+from deltactl.control.controllers import make_controller
+from deltactl.errors import InvalidInput, InvalidType
+from deltactl.model.params import Params
+from deltactl.simulation.engines import applied
+from deltactl.simulation.horizon import Horizon
+from deltactl.simulation.lockstep import LANES, lockstep_loop
+from deltactl.simulation.metrics import MetricsAccumulator
+from deltactl.simulation.runner import (
+    Collector,
+    SimulationResult,
+    _check_params,
+    _Divergence,
+    _final_sample,
+    _inputs,
+    _min_mass_eig,
+    _options,
+)
+
+__all__ = ["simulate_many", "run_many", "Run"]
+
+
+@dataclasses.dataclass
+class Run:
+    """One run of a lockstep group: the robot, the controllers' model, the disturbance, the law.
+
+    Attributes
+    ----------
+    params, model_params : Params
+    disturbance : bool, float or callable
+        As in :func:`~deltactl.simulation.runner.simulate`.
+    controller : controller instance, optional
+        The law with this run's gains (default the group's).
+    """
+
+    params: Params
+    model_params: Params
+    disturbance: object = True
+    controller: object = None
+
+
+class _MetricsSink:
+    """A sink keeping only the metrics (memory of one chunk): results without trajectories."""
+
+    def __init__(self, limit=np.inf):
+        self.acc = MetricsAccumulator(limit)
+
+    def add(self, t, theta, dtheta, theta_d, x, x_d, u, u_cmd):
+        self.acc.add(theta, theta_d, x, x_d, u, u_cmd)
+
+    def finish(self, wall, complete, diverged_at, message, options):
+        e1, e3 = np.empty(0), np.empty((0, 3))
+        return SimulationResult(e1, e3, e3, e3, e3, e3, e3, metrics=self.acc.result(wall), complete=complete,
+                                diverged_at=diverged_at, message=message, options=options, u_cmd=e3)
+
+
+@dataclasses.dataclass
+class _Lane:
+    """One lane's run, its inputs and its progress."""
+
+    ctrl: object
+    run: Run
+    func: object
+    scale: object
+    inputs: object
+    X0: np.ndarray
+    sink: object
+    live: bool = True
+    kept: int = 0
+    diverged_at: float = None
+    message: str = ""
+    last: tuple = None
+
+
+def _lane(horizon, ctrl, run, trajectories):
+    """Check one run and make its lane."""
+    if not isinstance(run, Run):
+        raise InvalidType("runs must be deltactl.simulation.batch.Run")
+    ctrl = make_controller(run.controller) if run.controller is not None else ctrl
+    _check_params(horizon, run.model_params, run.params)
+    func, scale = horizon.disturbance_spec(run.disturbance)
+    inputs = _inputs(horizon, ctrl, run.params, run.model_params, None)
+    ctrl.check_stiffness(horizon.h, lambda: _min_mass_eig(horizon, run.params))
+    X0 = np.concatenate([horizon.reference_at_start()[0:6], ctrl.initial_state(run.model_params)])
+    limit = run.params.torque_limit
+    return _Lane(ctrl, run, func, scale, inputs, X0, Collector(limit) if trajectories else _MetricsSink(limit))
+
+
+def run_many(horizon, controller, runs, lanes=LANES, trajectories=False, vector_math=None):
+    """Run ``controller`` over ``horizon`` for each of ``runs``, ``lanes`` at a time in lockstep.
+
+    Parameters
+    ----------
+    horizon : Horizon
+        Continuous mode.
+    controller : str or controller instance
+        The law; a :class:`Run` may carry its own instance (other gains, same law).
+    runs : sequence of Run
+    lanes : int
+        Runs per lockstep group (a compile-time width; 8 by default).
+    trajectories : bool
+        Keep every sample (the arrays of :class:`SimulationResult`); otherwise only the metrics.
+    vector_math : int, optional
+        The lockstep build's vector-math mask (0: scalar libm in every lane).
+
+    Returns
+    -------
+    list of SimulationResult
+        One per run, in order; a diverged run has ``complete`` False (nothing is raised).
+    """
+    if horizon.mode != "continuous":
+        raise InvalidInput("lockstep runs cover the continuous mode only; run mode='sampled' with simulate()")
+    ctrl = make_controller(controller)
+    group = [_lane(horizon, ctrl, r, trajectories) for r in runs]
+    if any(g.ctrl.name != ctrl.name for g in group):
+        raise InvalidInput(f"every run of a lockstep group must use the {ctrl.name} law")
+    loop = lockstep_loop(horizon.robot.library, ctrl.name, lanes, vector_math)
+    out = []
+    for start in range(0, len(group), loop.lanes):
+        out += _run_group(horizon, loop, group[start:start + loop.lanes])
+    return out
+
+
+def _run_group(horizon, loop, group):
+    """Advance up to ``loop.lanes`` lanes together over the horizon; their results."""
+    B, nx, n, k, h = loop.lanes, loop.nx, len(group), horizon.k_out, horizon.h
+    per_lane = [loop.lanes_of([getattr(g.inputs, a) for g in group]) for a in ("p", "p_hat", "gains")]
+    limit = loop.lanes_of([[g.inputs.limit] for g in group])[0].copy()
+    X = loop.lanes_of([g.X0 for g in group])
+    diverged = np.full(B, -1, dtype=np.int64)
+    diverged[n:] = 0  # padding lanes: frozen from the start
+    check = _Divergence(horizon.robot.library, horizon.robot.params.as_vector())  # fk: geometry only
+    wall = 0.0
+    for chunk in horizon.chunks():
+        if not any(g.live for g in group):
+            break
+        d = [horizon.disturbance_at(chunk, g.func, g.scale).T for g in group]
+        d = np.ascontiguousarray(np.stack(d + [d[0]] * (B - n), -1))
+        X_first = X.copy()
+        t0 = time.perf_counter()
+        Xs, us = loop.run(chunk.samples, k, chunk.ref, d, *per_lane, h, limit, X, diverged)
+        wall += time.perf_counter() - t0
+        _record_chunk(horizon, check, chunk, group, X_first, Xs, us)
+        for lane, g in enumerate(group):
+            if not g.live:
+                diverged[lane] = max(diverged[lane], 0)
+    return [_finish(horizon, check, loop, g, X[:, lane], wall / n) for lane, g in enumerate(group)]
+
+
+def _record_chunk(horizon, check, chunk, group, X_first, Xs, us):
+    """Each live lane's samples of a chunk, checked and handed to its sink as run_horizon does."""
+    k, h = horizon.k_out, horizon.h
+    starts = np.concatenate([X_first[None, :, :], Xs[:-1]])  # (samples, nx, B)
+    live = [lane for lane, g in enumerate(group) if g.live]
+    st = np.concatenate([starts[:, :, lane] for lane in live])
+    uu = np.concatenate([us[:, :, lane] for lane in live])
+    finite = np.all(np.isfinite(st), axis=1) & np.all(np.isfinite(uu), axis=1)
+    th = np.where(finite[:, None], st[:, :3], 0.0)
+    x_all = check.lib.buffered("fk", len(th))(th.T, check.p)[0].T
+    bad_all = ~(finite & np.all(np.isfinite(x_all), axis=1))
+    m = chunk.samples
+    for j, lane in enumerate(live):
+        g, sl = group[lane], slice(j * m, (j + 1) * m)
+        bad = int(np.argmax(bad_all[sl])) if bad_all[sl].any() else None
+        keep = m if bad is None else bad
+        idx, s, u, x = np.arange(keep), st[sl], uu[sl], x_all[sl]
+        g.sink.add(horizon.t0 + (chunk.first + idx) * k * h, s[idx, :3], s[idx, 3:6],
+                   chunk.ref_at(2 * k * idx)[0:3].T, x[idx], chunk.x_samples[idx],
+                   applied(u[idx], g.inputs.limit), u[idx])
+        g.kept += keep
+        if bad is not None:
+            g.live, g.diverged_at = False, horizon.t0 + (chunk.first + bad) * k * h
+            why = "non-finite state or torque" if not finite[sl][bad] else "left the workspace"
+            g.message = f"simulation diverged at t = {g.diverged_at:.4f} s ({why})"
+        else:
+            g.last = (chunk, u[-1])
+
+
+def _finish(horizon, check, loop, g, X, wall):
+    """A lane's final sample (the law at the final state) and its result, as run_horizon makes them."""
+    lib, lim = horizon.robot.library, g.inputs.limit
+    if g.live:
+        eng = types.SimpleNamespace(nx=loop.nx)
+        X, u_end, chunk = _final_sample(horizon, eng, lib, g.ctrl, X, g.last, g.inputs)
+        bad, x, why = check.first_bad(X[None, :], u_end[None, :])
+        if bad is None:
+            g.kept += 1
+            g.sink.add(np.array([horizon.t0 + horizon.n * horizon.h]), X[None, :3], X[None, 3:6],
+                       chunk.ref[0:3, -1][None, :], x, chunk.x_samples[-1:], applied(u_end[None, :], lim),
+                       u_end[None, :])
+        else:
+            g.live, g.diverged_at = False, horizon.t0 + horizon.n * horizon.h
+            g.message = f"simulation diverged at t = {g.diverged_at:.4f} s ({why})"
+    if not g.live:
+        g.message += f"; the {g.kept} samples before it are kept"
+    res = g.sink.finish(wall, g.live, g.diverged_at, g.message,
+                        _options(horizon, g.ctrl, g.scale, "lockstep", g.run.params, g.run.model_params, None))
+    res.final_state = np.array(X[:loop.nx], float) if g.live else None
+    return res
+
+
+_PER_RUN = ("controller", "duration", "mismatch", "disturbance", "gains", "params", "model_params")
+
+
+def _per_run(values):
+    """``values`` (name -> value or list) as one dict per run; lists must agree in length."""
+    lengths = {k: len(v) for k, v in values.items() if isinstance(v, (list, tuple))}
+    counts = set(lengths.values())
+    if len(counts) > 1:
+        raise InvalidInput("simulate_many: the per-run lists differ in length ("
+                           + ", ".join(f"{k} {n}" for k, n in lengths.items()) + "); give one value or a list each")
+    n = counts.pop() if counts else 1
+    if n == 0:
+        raise InvalidInput("simulate_many: no runs (every per-run list is empty)")
+    return [{k: (v[i] if k in lengths else v) for k, v in values.items()} for i in range(n)]
+
+
+def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *, gains=None, params=None,
+                  model_params=None, trajectory=None, h=1e-4, mode="continuous", control_rate=1000.0,
+                  output_rate=1000.0, engine="lockstep", robot=None, sensing=None, lanes=LANES,
+                  trajectories=False):
+    """Simulate many runs of :func:`~deltactl.simulation.runner.simulate`, in lockstep batches.
+
+    ``controller``, ``duration``, ``mismatch``, ``disturbance``, ``gains``, ``params`` and
+    ``model_params`` each take one value for every run or a list with one per run (lists of
+    equal length); the other keywords are :func:`simulate`'s, shared.  Runs of one controller
+    and duration run ``lanes`` at a time on the compiled lockstep loop; other groups follow.
+
+    Parameters
+    ----------
+    engine : {"lockstep", "compiled", "python"}
+        The lockstep loop (continuous mode), or :func:`simulate`'s engines run by run.
+    lanes : int
+        Runs advanced together by the lockstep loop (a compile-time width, 8 by default).
+    trajectories : bool
+        Keep every output sample in the results (otherwise their arrays are empty and only
+        ``metrics``, ``complete``, ``diverged_at`` and ``final_state`` are filled).
+
+    Returns
+    -------
+    list of SimulationResult
+        One per run, in order; ``metrics`` as :func:`simulate` gives them (``wall_time_s`` is
+        the group's loop time shared among its lanes).  A run that diverged has ``complete``
+        False and keeps its samples before it; nothing is raised for it.
+    """
+    from deltactl.model.delta import Delta
+    from deltactl.simulation.runner import run_horizon
+
+    if engine not in ("lockstep", "compiled", "python"):
+        raise InvalidInput(f"engine={engine!r}: give 'lockstep', 'compiled' or 'python'")
+    if engine == "lockstep" and (mode != "continuous" or sensing is not None):
+        raise InvalidInput("the lockstep engine runs the continuous mode with ideal sensing; for mode='sampled' "
+                           "or sensing give engine='compiled'")
+    runs = _per_run({k: v for k, v in zip(_PER_RUN, (controller, duration, mismatch, disturbance, gains, params,
+                                                      model_params))})
+    for r in runs:
+        r["params"] = (robot.params if robot is not None else Params.paper()) if r["params"] is None else r["params"]
+        if not isinstance(r["params"], Params):
+            raise InvalidType("params must be a deltactl.Params (or a list of them)")
+        r["model_params"] = r["params"].scaled(r["mismatch"]) if r["model_params"] is None else r["model_params"]
+        r["controller"] = make_controller(r["controller"], r["gains"])
+    robot = Delta(runs[0]["params"]) if robot is None else robot
+    groups = {}
+    for i, r in enumerate(runs):
+        groups.setdefault((r["controller"].name, float(r["duration"])), []).append(i)
+    results = [None] * len(runs)
+    horizons = {}
+    for (name, dur), idx in groups.items():
+        if dur not in horizons:
+            horizons[dur] = Horizon(robot, duration=dur, trajectory=trajectory, h=h, mode=mode,
+                                    control_rate=control_rate, output_rate=output_rate)
+        hz = horizons[dur]
+        if engine == "lockstep":
+            batch = [Run(runs[i]["params"], runs[i]["model_params"], runs[i]["disturbance"], runs[i]["controller"])
+                     for i in idx]
+            outs = run_many(hz, runs[idx[0]]["controller"], batch, lanes, trajectories)
+        else:
+            outs = [run_horizon(hz, runs[i]["controller"], runs[i]["model_params"], runs[i]["disturbance"],
+                                params=runs[i]["params"], engine=engine, sensing=sensing) for i in idx]
+        for i, res in zip(idx, outs):
+            res.options["mismatch"] = runs[i]["mismatch"]
+            results[i] = res
+    return results

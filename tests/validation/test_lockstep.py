@@ -1,0 +1,114 @@
+"""The lockstep loops against the scalar engine, lane by lane (``deltactl.simulation.batch``).
+
+Every lane of a lockstep group must be the scalar engine's run of the same sample: bitwise for
+SMC and NN-SMC (their lanes use the scalar libm, because the switching on ``s`` amplifies a
+last-bit difference to 1e-4 within 0.2 s, see ``tests/validation/test_loops.py``), and to
+<= 1e-12 relative in theta for CTC, PD and the adaptive CTC, whose lanes use glibc's libmvec
+sin, cos, tanh, asin, atan2 and exp (measured <= 1.2e-15 after 0.2 s).  Groups are not a
+multiple of the lanes and hold a lane that diverges mid-run (a disturbance that flings the
+robot out of its workspace), which must stop at the scalar run's time while the others go on.
+"""
+
+import numpy as np
+import pytest
+
+from deltactl import Delta, Params
+from deltactl.contract import CONTROLLER_NAMES
+from deltactl.errors import InvalidInput
+from deltactl.simulation.batch import Run, run_many, simulate_many
+from deltactl.simulation.horizon import Horizon
+from deltactl.simulation.lockstep import EXACT_LAWS
+from deltactl.simulation.runner import run_horizon
+
+pytestmark = pytest.mark.timeout(900)  # a first use compiles each controller's loop (15 s, more under load)
+P = Params.paper()
+RTOL = 1e-12  # relative in theta, the lockstep's promise where a lane's math is libmvec's
+
+
+def _fling(t):
+    """The paper's disturbance, then 1e6 N m from t = 0.02 s: the robot leaves its workspace."""
+    t = np.asarray(t, float)
+    base = np.column_stack([np.sin(20 * t), np.cos(20 * t), np.sin(20 * t)])
+    return np.where(t[:, None] > 0.02, 1e6, base)
+
+
+def _runs(n, fling_at=None):
+    runs = [Run(P, P.scaled(1.3 - 0.04 * i), 0.5 + 0.15 * i) for i in range(n)]
+    if fling_at is not None:
+        runs[fling_at] = Run(P, P.scaled(1.1), _fling)
+    return runs
+
+
+def _assert_same(lane, scalar, exact):
+    """A lane's result against the scalar run's: the same samples, theta and metrics.
+
+    A flung lane's theta is compared up to the fling only: 1e6 N m then amplifies the
+    vector math's last bits (2e-13 rad by the time it leaves the workspace).
+    """
+    assert lane.complete == scalar.complete and lane.diverged_at == scalar.diverged_at
+    assert lane.theta.shape == scalar.theta.shape
+    if not scalar.complete:
+        before = scalar.t <= 0.02
+        np.testing.assert_allclose(lane.theta[before], scalar.theta[before], rtol=0 if exact else RTOL, atol=0)
+        return
+    if exact:
+        assert np.array_equal(lane.theta, scalar.theta) and np.array_equal(lane.u, scalar.u)
+    else:
+        np.testing.assert_allclose(lane.theta, scalar.theta, rtol=RTOL, atol=0)
+    for k, v in scalar.metrics.items():
+        if k != "wall_time_s":
+            assert lane.metrics[k] == pytest.approx(v, rel=1e-9 if not exact else 1e-14, nan_ok=True), k
+
+
+@pytest.fixture(scope="module")
+def horizon():
+    return Horizon(Delta(P), duration=0.05)
+
+
+@pytest.mark.parametrize("controller", CONTROLLER_NAMES)
+def test_every_lane_is_the_scalar_run(horizon, controller):
+    runs = _runs(11, fling_at=3)  # 8 + 3 lanes; one lane leaves the workspace mid-run
+    lanes = run_many(horizon, controller, runs, trajectories=True)
+    for r, lane in zip(runs, lanes):
+        scalar = run_horizon(horizon, controller, r.model_params, r.disturbance, params=r.params)
+        _assert_same(lane, scalar, controller in EXACT_LAWS)
+    assert not lanes[3].complete and 0.02 < lanes[3].diverged_at < 0.05
+    assert all(res.complete for i, res in enumerate(lanes) if i != 3)
+
+
+@pytest.mark.parametrize("controller", ["ctc", "nnsmc"])
+def test_paper_length_runs_agree(controller):
+    """2 s, the paper's horizon: theta within 1e-12 relative (bitwise for NN-SMC)."""
+    hz = Horizon(Delta(P), duration=2.0)
+    runs = _runs(5)
+    lanes = run_many(hz, controller, runs, trajectories=True)
+    for r, lane in zip(runs, lanes):
+        scalar = run_horizon(hz, controller, r.model_params, r.disturbance, params=r.params)
+        _assert_same(lane, scalar, controller in EXACT_LAWS)
+        np.testing.assert_allclose(lane.final_state[:3], scalar.final_state[:3], rtol=RTOL, atol=0)
+
+
+def test_metrics_only_results_keep_the_metrics(horizon):
+    runs = _runs(3)
+    full = run_many(horizon, "ctc", runs, trajectories=True)
+    lean = run_many(horizon, "ctc", runs)
+    for a, b in zip(full, lean):
+        assert b.theta.shape == (0, 3)
+        for k in a.metrics:
+            if k != "wall_time_s":
+                assert b.metrics[k] == pytest.approx(a.metrics[k], rel=1e-13)
+
+
+def test_simulate_many_groups_and_orders_runs():
+    res = simulate_many(["ctc", "nnsmc", "ctc"], duration=[0.02, 0.02, 0.04], mismatch=[1.3, 1.2, 1.1],
+                        disturbance=[1.0, 0.5, 0.0], trajectories=True)
+    assert [r.options["controller"] for r in res] == ["ctc", "nnsmc", "ctc"]
+    assert [len(r.t) for r in res] == [21, 21, 41]
+    assert [r.options["mismatch"] for r in res] == [1.3, 1.2, 1.1]
+
+
+def test_simulate_many_refuses_what_it_does_not_cover():
+    with pytest.raises(InvalidInput, match="the per-run lists differ in length"):
+        simulate_many("ctc", duration=0.01, mismatch=[1.0, 1.1], disturbance=[1.0])
+    with pytest.raises(InvalidInput, match="continuous mode"):
+        simulate_many("ctc", duration=0.01, mode="sampled")
