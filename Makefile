@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 bench: $(STAMP)
-	cd bench && ../$(PY) run.py && ../$(PY) bench_sweep.py
+	cd bench && ../$(PY) run.py && ../$(PY) bench_sweep.py && ../$(PY) lockstep.py
 
 tables: $(STAMP)
 	cd bench && ../$(PY) tables.py && ../$(PY) stiffness.py

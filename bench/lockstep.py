@@ -43,7 +43,7 @@ def _measure(controller, duration, lanes_list, repeat, vector_math=None):
         t, res = _cpu(lambda: [run_horizon(hz, controller, r.model_params, r.disturbance) for r in runs[:4]])
         best["scalar"] = min(best["scalar"], sum(x.metrics["wall_time_s"] for x in res) / (4 * steps))
         for B in lanes_list:
-            t, res = _cpu(lambda: run_many(hz, controller, runs[:B], lanes=B, vector_math=vector_math))
+            t, res = _cpu(lambda b=B: run_many(hz, controller, runs[:b], lanes=b, vector_math=vector_math))
             loop = sum(x.metrics["wall_time_s"] for x in res) / (B * steps)
             best[B] = min(best.get(B, (9, 9))[0], loop), min(best.get(B, (9, 9))[1], t / (B * steps))
     return best

@@ -19,12 +19,12 @@ from deltactl.errors import DeltactlError, GeneratedCodeError, InvalidInput, Inv
 from deltactl.model.delta import Delta
 from deltactl.model.library import model_function
 from deltactl.model.params import Params
-from deltactl.simulation.horizon import Horizon
 from deltactl.simulation.batch import simulate_many
+from deltactl.simulation.horizon import Horizon
 from deltactl.simulation.runner import SimulationResult, simulate
 
-__all__ = ["Delta", "Params", "Horizon", "simulate", "simulate_many", "model_function", "SimulationResult", "DeltactlError",
-           "InvalidInput", "InvalidType", "GeneratedCodeError", "SimulationDiverged", "__version__"]
+__all__ = ["Delta", "Params", "Horizon", "simulate", "simulate_many", "model_function", "SimulationResult",
+           "DeltactlError", "InvalidInput", "InvalidType", "GeneratedCodeError", "SimulationDiverged", "__version__"]
 
 
 def __getattr__(name):

@@ -138,7 +138,7 @@ def run_many(horizon, controller, runs, lanes=LANES, trajectories=False, vector_
 
 def _run_group(horizon, loop, group):
     """Advance up to ``loop.lanes`` lanes together over the horizon; their results."""
-    B, nx, n, k, h = loop.lanes, loop.nx, len(group), horizon.k_out, horizon.h
+    B, n, k, h = loop.lanes, len(group), horizon.k_out, horizon.h
     per_lane = [loop.lanes_of([getattr(g.inputs, a) for g in group]) for a in ("p", "p_hat", "gains")]
     limit = loop.lanes_of([[g.inputs.limit] for g in group])[0].copy()
     X = loop.lanes_of([g.X0 for g in group])
@@ -280,7 +280,7 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
         groups.setdefault((r["controller"].name, float(r["duration"])), []).append(i)
     results = [None] * len(runs)
     horizons = {}
-    for (name, dur), idx in groups.items():
+    for (_, dur), idx in groups.items():
         if dur not in horizons:
             horizons[dur] = Horizon(robot, duration=dur, trajectory=trajectory, h=h, mode=mode,
                                     control_rate=control_rate, output_rate=output_rate)

@@ -112,3 +112,22 @@ def test_simulate_many_refuses_what_it_does_not_cover():
         simulate_many("ctc", duration=0.01, mismatch=[1.0, 1.1], disturbance=[1.0])
     with pytest.raises(InvalidInput, match="continuous mode"):
         simulate_many("ctc", duration=0.01, mode="sampled")
+
+
+def test_sweep_rows_are_the_scalar_engines():
+    """A sweep batch in lockstep gives the scalar engine's rows (paired design, same order)."""
+    from deltactl.contract import METRIC_KEYS
+    from deltactl.sweep import draws
+
+    cfg = dict(controllers=["ctc", "nnsmc"], mass_mismatch=(0.7, 1.3), disturbance_scale=(0.0, 2.0),
+               payload=(0.0, 0.5), seed=3, duration=0.05, h=1e-4)
+    idx = list(range(10))
+    fast, slow = draws.run_batch(cfg, idx), draws.run_batch({**cfg, "engine": "compiled"}, idx)
+    first = 2 + len(draws.DRAW_COLUMNS)
+    wall = first + METRIC_KEYS.index("wall_time_s")
+    assert [r[:first] for r in fast] == [r[:first] for r in slow]
+    for a, b in zip(fast, slow):
+        assert a[-2:] == b[-2:]
+        for j in range(first, len(a) - 2):
+            if j != wall:
+                assert a[j] == pytest.approx(b[j], rel=1e-9 if a[1] == "ctc" else 1e-14), (a[:2], j)
