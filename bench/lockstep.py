@@ -9,6 +9,7 @@ Times are process CPU time where the machine is shared (the load average is prin
 """
 
 import argparse
+import concurrent.futures
 import os
 import sys
 import tempfile
@@ -36,8 +37,8 @@ def _measure(controller, duration, lanes_list, repeat, vector_math=None):
     hz = Horizon(Delta(P), duration=duration)
     steps = hz.n
     runs = [Run(P, P.scaled(1.3 - 0.01 * i), 1.0 - 0.01 * i) for i in range(16)]
-    for B in lanes_list:
-        lockstep_loop(hz.robot.library, controller, B, vector_math)  # compile outside the timing
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:  # compile outside the timing, two at once
+        list(pool.map(lambda b: lockstep_loop(hz.robot.library, controller, b, vector_math), lanes_list))
     best = {"scalar": float("inf")}
     for _ in range(repeat):
         t, res = _cpu(lambda: [run_horizon(hz, controller, r.model_params, r.disturbance) for r in runs[:4]])
@@ -73,11 +74,14 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=0.2, help="simulated s per run (default 0.2)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sweep-samples", type=int, default=1000)
+    ap.add_argument("--lanes", default="1,4,8,16", help="lane counts (default 1,4,8,16)")
+    ap.add_argument("--cases", type=int, default=3, help="the first N of: NN-SMC exact, CTC, NN-SMC libmvec")
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    for controller, math, vm in (("nnsmc", "scalar libm per lane", None), ("ctc", "libmvec", None),
-                                 ("nnsmc", "libmvec, not bitwise", 127)):
-        best = _measure(controller, args.duration, (1, 4, 8, 16), args.repeat, vm)
+    lanes = tuple(int(b) for b in args.lanes.split(","))
+    cases = (("nnsmc", "scalar libm per lane", None), ("ctc", "libmvec", None), ("nnsmc", "libmvec, not bitwise", 127))
+    for controller, math, vm in cases[:args.cases]:
+        best = _measure(controller, args.duration, lanes, args.repeat, vm)
         _report(controller, best, math)
     if args.sweep_samples:
         _sweep(args.sweep_samples)
