@@ -39,10 +39,11 @@ def _measure(controller, duration, lanes_list, repeat, vector_math=None):
     runs = [Run(P, P.scaled(1.3 - 0.01 * i), 1.0 - 0.01 * i) for i in range(16)]
     with concurrent.futures.ThreadPoolExecutor(2) as pool:  # compile outside the timing, two at once
         list(pool.map(lambda b: lockstep_loop(hz.robot.library, controller, b, vector_math), lanes_list))
-    best = {"scalar": float("inf")}
+    best = {"scalar": (float("inf"), float("inf"))}
     for _ in range(repeat):
         t, res = _cpu(lambda: [run_horizon(hz, controller, r.model_params, r.disturbance) for r in runs[:4]])
-        best["scalar"] = min(best["scalar"], sum(x.metrics["wall_time_s"] for x in res) / (4 * steps))
+        loop = sum(x.metrics["wall_time_s"] for x in res) / (4 * steps)
+        best["scalar"] = min(best["scalar"][0], loop), min(best["scalar"][1], t / (4 * steps))
         for B in lanes_list:
             t, res = _cpu(lambda b=B: run_many(hz, controller, runs[:b], lanes=b, vector_math=vector_math))
             loop = sum(x.metrics["wall_time_s"] for x in res) / (B * steps)
@@ -51,13 +52,14 @@ def _measure(controller, duration, lanes_list, repeat, vector_math=None):
 
 
 def _report(controller, best, math):
-    s = best["scalar"] * 1e6
-    print(f"\n{controller} ({math}), µs per lane-step (best):  scalar engine {s:.3f} µs "
-          f"({1e6 / s:,.0f} steps/s)")
-    print("| B | lockstep loop (µs) | whole call (µs) | lane-steps/s | loop / scalar |")
+    """The table: wall time of the compiled loop alone, CPU time of the whole call, per lane-step."""
+    s_loop, s_call = (v * 1e6 for v in best["scalar"])
+    print(f"\n{controller} ({math}), µs per lane-step (best): scalar engine loop {s_loop:.3f} µs wall, "
+          f"whole run_horizon {s_call:.3f} µs CPU")
+    print("| B | lockstep loop (µs, wall) | whole call (µs, CPU) | lane-steps/s (CPU) | call / scalar call |")
     print("|---:|---:|---:|---:|---:|")
     for B, (loop, call) in ((k, v) for k, v in best.items() if k != "scalar"):
-        print(f"| {B} | {loop * 1e6:.3f} | {call * 1e6:.3f} | {1 / loop:,.0f} | {loop * 1e6 / s:.2f} |")
+        print(f"| {B} | {loop * 1e6:.3f} | {call * 1e6:.3f} | {1 / call:,.0f} | {call * 1e6 / s_call:.2f} |")
 
 
 def _sweep(samples):
