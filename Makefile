@@ -63,7 +63,7 @@ build/examples/mass_matrix: examples/mass_matrix.c generated/deltactl_model_robo
 	$(MAKE) --no-print-directory -s -C examples CC=gcc OUT=$(abspath $@)
 
 bench: $(STAMP)
-	cd bench && ../$(PY) run.py && ../$(PY) bench_sweep.py
+	cd bench && ../$(PY) run.py && ../$(PY) bench_sweep.py && ../$(PY) lockstep.py
 
 tables: $(STAMP)
 	cd bench && ../$(PY) tables.py && ../$(PY) stiffness.py

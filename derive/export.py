@@ -22,6 +22,7 @@ from deltactl.contract import (
 )
 
 from .derivatives import ORDER
+from .lockstep import write_lockstep
 from .registry import DOCS
 from .units import assign_units
 
@@ -299,6 +300,8 @@ def export(funcs, out_dir, derive_dir, derivatives=None):
     for fname, entry in manifest["files"].items():
         for name in entry.get("functions", ()):
             (manifest["derivatives"] if entry["derivatives"] else manifest["functions"])[name]["file"] = fname
+    # The closed-loop steps again, B runs at once (derive/lockstep.py), checked like them.
+    manifest["lockstep"] = write_lockstep(funcs, out_dir, manifest["functions"])
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     return manifest
 
