@@ -13,6 +13,7 @@
 The work is in :mod:`deltactl.identification`.
 """
 
+import os
 from pathlib import Path
 
 from deltactl.cli.options import integer, number
@@ -85,6 +86,8 @@ def _excite(args, stdout):
         raise InvalidInput(f"{out} exists; pass --force to replace it")
     if not out.parent.is_dir():
         raise InvalidInput(f"cannot write {out}: the folder {out.parent} does not exist")
+    if not os.access(out.parent, os.W_OK | os.X_OK):  # refused before the optimisation, not after it
+        raise InvalidInput(f"cannot write {out}: the folder {out.parent} is not writable")
     e = design_excitation(_robot(args), period=args.period, harmonics=args.harmonics, speed_limit=args.speed_limit,
                           torque_limit=args.torque_limit, seed=args.seed, max_iter=args.max_iter)
     write_csv(out, e)

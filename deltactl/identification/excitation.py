@@ -26,6 +26,7 @@ import numpy as np
 
 from deltactl.errors import InvalidInput
 from deltactl.identification.base import evaluate, regressor_rows
+from deltactl.identification.estimate import MAX_INFLATION
 from deltactl.simulation.trajectories import Trajectory
 
 __all__ = ["FourierTrajectory", "Excitation", "design_excitation", "home_angles", "default_limits",
@@ -39,6 +40,17 @@ JOINT_RANGE = (-math.pi / 4, math.pi / 2)
 GRID_MARGIN = 0.99
 #: ... and keeps this far inside the joint range on its grid (rad).
 RANGE_MARGIN = 0.01
+#: Longest period (s): the design evaluates its 1 kHz samples (period x 1000 rows) 21 times.
+MAX_PERIOD = 120.0
+#: Lowest rate (Hz) the highest harmonic ``K / T`` may have: identify's default filter cut-off
+#: (:data:`deltactl.identification.logs.DEFAULT_CUTOFF`) would remove a faster one from the log.
+MAX_HARMONIC_HZ = 30.0
+#: Most SLSQP iterations (the default 60 reaches the optimum of the table in docs/identification.md).
+MAX_ITER = 10000
+#: Largest condition number of a designed excitation, sqrt of identify's largest variance inflation
+#: (:data:`deltactl.identification.estimate.MAX_INFLATION`): designs reach 3.3 (docs/identification.md),
+#: random ones of the class 10 to 16; one of 1e2 or more excites some parameter too little to trust.
+MAX_CONDITION = math.sqrt(MAX_INFLATION)
 #: Columns of the trajectory file ``deltactl excite`` writes (1 kHz); ``t,x,y,z`` is the platform path.
 CSV_COLUMNS = ("t", "x", "y", "z", "theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3",
                "ddtheta1", "ddtheta2", "ddtheta3", "u1", "u2", "u3")
@@ -306,8 +318,10 @@ def design_excitation(robot, period=5.0, harmonics=5, speed_limit=None, torque_l
     """
     from deltactl.validation import integer, positive
 
-    period, harmonics = positive(period, "period"), integer(harmonics, "harmonics", minimum=1, maximum=20)
-    max_iter = integer(max_iter, "max-iter", minimum=1)
+    period, harmonics = positive(period, "period"), integer(harmonics, "harmonics", minimum=2, maximum=20)
+    _check_period(period, harmonics)  # one harmonic cannot start and end at rest and move (minimum 2)
+    max_iter = integer(max_iter, "max-iter", minimum=1, maximum=MAX_ITER)
+    seed = integer(seed, "seed", minimum=0)
     speed, torque = default_limits(robot)
     speed = speed if speed_limit is None else positive(speed_limit, "speed limit")
     torque = torque if torque_limit is None else positive(torque_limit, "torque limit")
@@ -326,9 +340,24 @@ def design_excitation(robot, period=5.0, harmonics=5, speed_limit=None, torque_l
     if smin < 0.05 or outside or np.max(np.abs(dth)) > speed or np.max(np.abs(u)) > torque:
         raise InvalidInput("the excitation design violated its limits between grid points; "
                            "use fewer --harmonics or a longer --period")
+    if not cond <= MAX_CONDITION:
+        raise InvalidInput(f"a {period:g} s period cannot excite the base parameters within the limits "
+                           f"(condition number {cond:.3g} > {MAX_CONDITION:g}); give a longer --period")
     randoms = np.array([_dense(FourierTrajectory.from_vector(robot, period, harmonics, z))[-1] for z in starts])
     return Excitation(traj, cond, randoms, nit, message, np.max(np.abs(dth), axis=0),
                       np.max(np.abs(u), axis=0), smin, speed, torque)
+
+
+def _check_period(period, harmonics):
+    """Refuse a period whose samples would not fit (:data:`MAX_PERIOD`) or whose highest harmonic
+    is faster than :data:`MAX_HARMONIC_HZ`, before any work."""
+    if period > MAX_PERIOD:
+        raise InvalidInput(f"period={period:g} s is longer than {MAX_PERIOD:g} s ({period * 1000:.3g} "
+                           "samples at 1 kHz); log several periods of a shorter one instead")
+    if harmonics / period > MAX_HARMONIC_HZ:
+        raise InvalidInput(f"period={period:g} s puts harmonic {harmonics} at {harmonics / period:.3g} Hz, "
+                           f"above identify's {MAX_HARMONIC_HZ:g} Hz filter: give a period of at least "
+                           f"{harmonics / MAX_HARMONIC_HZ:.3g} s")
 
 
 def write_csv(path, excitation, rate=1000.0):

@@ -30,7 +30,8 @@ import numpy as np
 from deltactl.errors import InvalidInput
 from deltactl.identification.base import regressor_rows
 
-__all__ = ["Log", "read_log", "filtered_rows", "Rows", "LOG_COLUMNS", "DEFAULT_CUTOFF", "ORDER", "MIN_ROWS",
+__all__ = ["Log", "read_log", "check_cutoff", "check_explainable", "filtered_rows", "Rows",
+           "LOG_COLUMNS", "DEFAULT_CUTOFF", "ORDER", "MIN_ROWS",
            "edge_samples", "decimation", "minimum_samples", "row_correlation"]
 
 LOG_COLUMNS = ("t", "theta1", "theta2", "theta3", "u1", "u2", "u3")
@@ -43,6 +44,8 @@ ORDER = 4
 MIN_ROWS = 60
 #: Largest deviation of a time step from the mean step, relative.
 STEP_TOLERANCE = 1e-3
+#: Largest joint angle (rad) a log may hold: a Delta's arms never turn further from the horizontal.
+MAX_ANGLE = math.pi
 
 
 @dataclasses.dataclass
@@ -110,6 +113,7 @@ def read_log(path, cutoff=DEFAULT_CUTOFF):
         One line: a missing file or column (named), a non-numeric, NaN or infinite value
         (line and column), times not increasing at a fixed rate, or a log too short (the minimum).
     """
+    cutoff = check_cutoff(cutoff)
     path = Path(path)
     if not path.is_file():
         raise InvalidInput(f"log {path} " + ("is not a file" if path.exists() else "does not exist"))
@@ -132,11 +136,51 @@ def read_log(path, cutoff=DEFAULT_CUTOFF):
                            f"{LOG_COLUMNS[j]}; remove or repair the sample")
     t = data[:, 0]
     rate = _check_times(path, t, [n for n, _ in numbered[1:]])
+    check_cutoff(cutoff, rate)
     need = minimum_samples(rate, cutoff)
     if len(t) < need:
         raise InvalidInput(f"log {path} has {len(t)} samples ({len(t) / rate:.3g} s at {rate:g} Hz); at least "
                            f"{need} ({need / rate:.3g} s) are needed at a cut-off of {cutoff:g} Hz")
     return Log(path, t, data[:, 1:4].copy(), data[:, 4:7].copy(), rate)
+
+
+def check_cutoff(cutoff, rate=None):
+    """The filter's cut-off (Hz) as a float: a positive finite frequency, below the Nyquist
+    frequency ``rate / 2`` when the log's ``rate`` (Hz) is known; a one-line error otherwise."""
+    try:
+        c = float(cutoff)
+    except (TypeError, ValueError):
+        raise InvalidInput(f"cut-off {cutoff!r} is not a number; give a frequency in Hz") from None
+    if not (math.isfinite(c) and c > 0):
+        raise InvalidInput(f"cut-off {cutoff!r} Hz must be a positive finite frequency (default "
+                           f"{DEFAULT_CUTOFF:g})")
+    if rate is not None and not c < 0.5 * rate:
+        raise InvalidInput(f"cut-off {c:g} Hz must be below half the log's rate ({0.5 * rate:g} Hz)")
+    return c
+
+
+def check_explainable(log, robot):
+    """Refuse, in one line saying why, a log ``robot``'s model cannot explain: angles beyond
+    :data:`MAX_ANGLE` (degrees, or not joint angles), angles where the loops cannot close (outside the
+    workspace), or torques that are all zero (nothing drives the motion)."""
+    from deltactl.identification.base import evaluate
+
+    big = np.abs(log.theta) > MAX_ANGLE
+    if big.any():
+        k, j = np.argwhere(big)[0]
+        raise InvalidInput(f"log {log.path}: theta{j + 1} = {log.theta[k, j]:.6g} at t = {log.t[k]:.6g} s is "
+                           f"beyond pi rad; the angles must be in radians (degrees? multiply by pi/180)")
+    x = evaluate(robot, "fk", log.theta)[0][:, :, 0]
+    open_ = ~np.all(np.isfinite(x), axis=1)
+    if open_.any():
+        k = int(np.argmax(open_))
+        angles = ", ".join(f"{v:.4g}" for v in log.theta[k])
+        raise InvalidInput(f"log {log.path}: at t = {log.t[k]:.6g} s the angles ({angles}) rad are outside "
+                           "this robot's workspace (its loops cannot close); check the "
+                           "angles' zero and sign, and --robot/--robot-param")
+    if not np.any(log.u):
+        raise InvalidInput(f"log {log.path}: its torques are all zero, so they cannot explain the motion; "
+                           "log the joint torques (N m) in u1, u2, u3")
 
 
 def _check_times(path, t, line_numbers):
@@ -232,9 +276,7 @@ def filtered_rows(log, robot, cutoff=DEFAULT_CUTOFF, held=True):
     """
     import scipy.signal
 
-    if not 0 < cutoff < 0.5 * log.rate:
-        raise InvalidInput(f"cut-off {cutoff:g} Hz must be positive and below half the log's rate "
-                           f"({0.5 * log.rate:g} Hz)")
+    cutoff = check_cutoff(cutoff, log.rate)
     sos = scipy.signal.butter(ORDER, cutoff, fs=log.rate, output="sos")
     dt = 1.0 / log.rate
     th = scipy.signal.sosfiltfilt(sos, log.theta, axis=0)
