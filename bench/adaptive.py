@@ -174,7 +174,7 @@ def grid():
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--grid", action="store_true", help="also print the tuning grid")
     ap.add_argument("--figure", default=str(ROOT / "docs" / "images" / "adaptive.png"), help="figure to write")
     args = ap.parse_args()

@@ -38,7 +38,7 @@ def _cluster_throughput(n_workers, samples, controller, batch_size):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--samples", type=int, default=1000, help="runs of the headline (default 1000)")
     ap.add_argument("--scaling-samples", type=int, default=200,
                     help="runs per configuration of the 1 vs 2 worker comparison (default 200)")

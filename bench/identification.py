@@ -207,7 +207,7 @@ def closed_loop_table(designs):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--quick", action="store_true", help="fewer iterations, robots and seeds")
     args = ap.parse_args()
     t0 = time.perf_counter()

@@ -115,7 +115,7 @@ def baseline(other, repeat):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--repeat", type=int, default=5, help="best of this many runs (default 5)")
     ap.add_argument("--python-duration", type=float, default=0.2, help="simulated s for the Python loop")
     ap.add_argument("--lambdify-duration", type=float, default=0.02, help="simulated s for the lambdify loop")

@@ -187,7 +187,7 @@ def one(m, work, keep):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--only", help="comma-separated mutation keys (default: all)")
     ap.add_argument("--keep", action="store_true", help="keep the scratch copies (printed)")
     args = ap.parse_args(argv)

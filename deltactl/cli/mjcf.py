@@ -10,6 +10,7 @@ Errors are :class:`~deltactl.errors.InvalidInput` (one line on stderr, exit code
 """
 
 import argparse
+import math
 
 from deltactl.cli.options import robot_params
 from deltactl.contract import PARAM_NAMES
@@ -28,6 +29,8 @@ def _point(text):
         raise argparse.ArgumentTypeError(f"{text!r} is not a point X,Y,Z") from None
     if len(vals) != 3:
         raise argparse.ArgumentTypeError(f"{text!r}: give three numbers X,Y,Z (m)")
+    if not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"{text!r} is not finite: give three finite numbers X,Y,Z (m)")
     return tuple(vals)
 
 

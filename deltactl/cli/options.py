@@ -3,6 +3,7 @@
 import argparse
 import dataclasses
 import math
+import re
 
 from deltactl.contract import GAINS, PARAM_NAMES, PLANT_FIELDS
 from deltactl.control.controllers import DEFAULT_ARCTAN_C
@@ -34,12 +35,27 @@ SENSING_OPTIONS = {"encoder_counts": "encoder_counts", "noise": "noise", "veloci
                    "delay": "delay", "seed": "seed"}
 
 
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
 class UsageError(Exception):
     """A command line argparse cannot parse (one line, exit code 2)."""
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line and exit code 2."""
+    """argparse, but a usage error is one line and exit code 2, and an option is only its full name.
+
+    Prefix matching is off (``allow_abbrev=False``) for the command and every sub-command: with it,
+    ``--robot`` of a command that only has ``--robot-param`` would silently mean the latter.
+    """
+
+    def __init__(self, *args, **kwargs):
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
+        # A value starting with a minus sign is a value, not an option: argparse only knows plain
+        # negative numbers, so ``--payload -1:0`` or ``--home -0.1,0,0.7`` would be refused with
+        # "expected one argument" (no option of deltactl looks like a number).
+        self._negative_number_matcher = _NEGATIVE_VALUE
 
     def error(self, message):
         raise UsageError(f"{message} (see `{self.prog} --help`)")

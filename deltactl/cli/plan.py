@@ -12,7 +12,6 @@ code 2 (:mod:`deltactl.cli`).
 """
 
 import argparse
-import re
 from pathlib import Path
 
 from deltactl.cli.options import number
@@ -47,8 +46,6 @@ def add_parser(sub):
                        "25/305/25 mm cycle), planned against the robot's torque limit with its compiled model, "
                        "verified on the compiled plant, written as DIR/trajectory.csv (1 kHz), DIR/plan.json and "
                        "DIR/figure.png.")
-    # a point may start with a minus sign (--pick -0.15,0,0.7): read such words as values, not options
-    p._negative_number_matcher = re.compile(r"^-\d+$|^-\d*\.\d+$|^-[\d.][\d.eE+-]*(,[\d.eE+-]*)+$")
     a = p.add_argument
     a("--pick", type=_point, metavar="X,Y,Z", help="pick point, m (default: the standard cycle's, on the robot's "
       "working plane: -0.1525,0,0.7 for the paper's robot, -0.1525,0,1.1 for the industrial)")

@@ -34,7 +34,7 @@ def add_command(sub):
     a("--noise", default="0:0", metavar="LO:HI", help="range of the angle noise, rad (sampled mode; default none)")
     a("--mode", choices=("continuous", "sampled"), default="continuous",
       help="control law inside the ODE (default) or zero-order hold at --control-rate")
-    a("--control-rate", type=number, default=1000.0, help="sampled-mode control rate, Hz (default 1000)")
+    a("--control-rate", type=number, default=None, help="sampled-mode control rate, Hz (default 1000)")
     a("--seed", type=integer, default=0, help="seed of every draw (default 0)")
     a("--scheduler", default=None, metavar="ADDRESS",
       help="Dask scheduler address (tcp://host:8786), 'serial' (in-process) or 'local' "
@@ -90,6 +90,11 @@ def run(args, stdout=None, stderr=None):
     from deltactl.sweep import parse_range, run_sweep
 
     stdout, stderr = stdout or sys.stdout, stderr or sys.stderr
+    if args.control_rate is not None and args.mode != "sampled":
+        from deltactl.errors import InvalidInput
+
+        raise InvalidInput("--control-rate applies to the sampled mode; add --mode sampled")
+    control_rate = 1000.0 if args.control_rate is None else args.control_rate
     try:
         ranges = dict(
             mass_mismatch=parse_range(args.mass_mismatch, "--mass-mismatch", 0.0, strict=True),
@@ -104,7 +109,7 @@ def run(args, stdout=None, stderr=None):
                           scheduler=args.scheduler, duration=args.duration, h=args.h,
                           batch_size=args.batch_size, workers=args.workers,
                           timeouts=args.scheduler_timeout, progress=not args.no_progress, mode=args.mode,
-                          control_rate=args.control_rate, **ranges)
+                          control_rate=control_rate, **ranges)
     except KeyboardInterrupt:
         print(f"deltactl: interrupted; finished batches are kept in {Path(args.out) / 'samples.csv'}; "
               "rerun the same command to resume", file=stderr)
