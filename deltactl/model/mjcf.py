@@ -102,6 +102,7 @@ from pathlib import Path
 import numpy as np
 
 from deltactl.errors import InvalidInput
+from deltactl.model.mjcf_checks import check_bodies, check_loads
 from deltactl.model.params import Params
 
 __all__ = ["mjcf_xml", "qpos_from_coordinates", "export_mjcf", "home_keyframe", "LEG_ANGLES", "NQ", "NV",
@@ -135,6 +136,7 @@ def _check_model(p, timestep, axial_inertia, solref, solimp, tolerance, iteratio
         raise InvalidInput(
             f"parameter I1={p.I1} is below m1 (L1/2)^2 = {p.m1 * (p.L1 / 2) ** 2:g} kg m^2: "
             "the upper arm's inertia about its centre of mass would not be positive")
+    check_bodies(p, i1c, float(axial_inertia))
     return i1c
 
 
@@ -299,6 +301,8 @@ def home_keyframe(robot, x=HOME):
     from deltactl.model.delta import SINGULARITY_THRESHOLD
 
     x = np.asarray(x, float)
+    if x.shape != (3,) or not np.all(np.isfinite(x)):
+        raise InvalidInput(f"home={tuple(np.ravel(x))!r} must be three finite numbers X,Y,Z (m)")
     where = f"with the platform at x = ({', '.join(f'{v:g}' for v in x)}) m"
     p = robot.params.as_vector()
     theta = np.asarray(robot.library["ik"](x, p), float).ravel()
@@ -374,8 +378,10 @@ def export_mjcf(path, params=None, *, home=HOME, force=False):
     if p.torque_limit < float("inf"):
         header += (f"<!-- torque_limit={p.torque_limit!r} N m: the motors are not ctrllimited; clip ctrl "
                    "yourself. -->\n")
+    xml = header + mjcf_xml(p, keyframe=(qpos, ctrl))
+    check_loads(xml)
     try:
-        atomic_write(dest, header + mjcf_xml(p, keyframe=(qpos, ctrl)))
+        atomic_write(dest, xml)
     except OSError as exc:
         raise InvalidInput(f"--out {dest}: cannot write it ({exc.strerror or exc})") from None
     return dest, theta
