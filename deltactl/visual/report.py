@@ -34,6 +34,7 @@ from deltactl._version import __version__
 from deltactl.contract import METRIC_KEYS
 from deltactl.errors import InvalidInput
 from deltactl.fileio import atomic_write
+from deltactl.visual.records import comparison_names, run_record
 from deltactl.visual.runs import LABELS, read_json
 
 __all__ = ["write_report", "kind", "KINDS", "markdown_html"]
@@ -87,9 +88,8 @@ def write_report(results_dir, animation=True):
 @kind("comparison", "comparison.json")
 def _comparison(folder, animation):
     table = read_json(folder / "comparison.json")
-    if not isinstance(table, dict) or not table or not all(isinstance(r, dict) for r in table.values()):
-        raise InvalidInput(f"{folder / 'comparison.json'} is not a table of runs; rerun `deltactl compare`")
-    records = {LABELS.get(n, n): r for n, r in table.items()}
+    names = comparison_names(table, folder)
+    records = {LABELS.get(n, n): run_record(table[n], f"{folder / 'comparison.json'} ({n})") for n in names}
     figures = [("Comparison", [_image(folder / "comparison.png", "Errors and torques of the controllers")]),
                ("Each controller", [_image(folder / n / "figure.png", f"{LABELS.get(n, n)}: platform path, "
                                            "tracking errors, torques") for n in table])]
@@ -98,9 +98,7 @@ def _comparison(folder, animation):
 
 @kind("run", "metrics.json")
 def _run(folder, animation):
-    rec = read_json(folder / "metrics.json")
-    if not isinstance(rec, dict):
-        raise InvalidInput(f"{folder / 'metrics.json'} is not a run's record; rerun `deltactl simulate`")
+    rec = run_record(read_json(folder / "metrics.json"), folder / "metrics.json")
     name = (rec.get("options") or {}).get("controller")
     label = LABELS.get(name, name or folder.name)
     figures = [("Figure", [_image(folder / "figure.png", f"{label}: platform path, tracking errors, torques")])]
@@ -125,8 +123,11 @@ def _runs_sections(folder, records, figures, animation):
 def _sweep(folder, animation):
     rec = read_json(folder / "sweep.json")
     summary = folder / "summary.md"
-    body = markdown_html(summary.read_text(encoding="utf-8"), shift=2) if summary.is_file() else \
-        _missing(summary)
+    try:
+        body = markdown_html(summary.read_text(encoding="utf-8"), shift=2) if summary.is_file() else \
+            _missing(summary)
+    except UnicodeDecodeError:
+        raise InvalidInput(f"{summary} is not UTF-8 text; rerun `deltactl sweep`") from None
     sections = [_section("Summary", body),
                 _section("Distributions", _image(folder / "summary.png", "Metrics over the samples")),
                 _section("Options", _kv_table(rec))]

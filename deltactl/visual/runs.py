@@ -4,11 +4,11 @@
   a ``deltactl compare`` folder (one per controller) or a ``deltactl plan`` folder (the
   planned motion, drawn as a run that follows its plan exactly), validated; every problem
   is an :class:`~deltactl.errors.InvalidInput` naming the file.
-- :func:`read_json`: a JSON file, or an ``InvalidInput`` saying why not.
+- :func:`read_json`: a JSON file, or an ``InvalidInput`` saying why not (from
+  :mod:`deltactl.visual.records`, which validates the records).
 """
 
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +17,7 @@ from deltactl.contract import PARAM_NAMES, RUN_CSV_COLUMNS
 from deltactl.control.controllers import LABELS
 from deltactl.errors import InvalidInput
 from deltactl.model.params import Params
+from deltactl.visual.records import check_rows, comparison_names, read_json, run_record
 
 __all__ = ["Run", "read_json", "read_run", "read_plan", "find_runs", "LABELS"]
 
@@ -50,16 +51,6 @@ class Run:
     x_d: np.ndarray
     u: np.ndarray
     params: Params
-
-
-def read_json(path):
-    try:
-        return json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InvalidInput(f"{path} is missing: animate takes a folder written by `deltactl simulate` "
-                           "or `deltactl compare`") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InvalidInput(f"{path} cannot be read as JSON ({exc}); rerun the simulation") from None
 
 
 def _params(record, path):
@@ -107,9 +98,10 @@ def read_run(folder, label=None):
         If a file is missing or corrupt, or the robot's parameters are absent.
     """
     folder = Path(folder)
-    record = read_json(folder / "metrics.json")
+    record = run_record(read_json(folder / "metrics.json"), folder / "metrics.json")
     params = _params(record, folder / "metrics.json")
     c = _read_csv(folder / "trajectory.csv")
+    check_rows(record, len(c["t"]), folder / "trajectory.csv")
     name = (record.get("options") or {}).get("controller")
     stack = lambda *n: np.column_stack([c[k] for k in n])  # noqa: E731
     return Run(label=label or LABELS.get(name, name or folder.name), t=c["t"],
@@ -145,9 +137,7 @@ def find_runs(folder):
     if (folder / "metrics.json").exists() or (folder / "trajectory.csv").exists():
         return [read_run(folder)]
     if (folder / "comparison.json").exists():
-        table = read_json(folder / "comparison.json")
-        if not isinstance(table, dict) or not table:
-            raise InvalidInput(f"{folder / 'comparison.json'} names no controllers; rerun `deltactl compare`")
-        return [read_run(folder / name, LABELS.get(name, name)) for name in table]
+        names = comparison_names(read_json(folder / "comparison.json"), folder)
+        return [read_run(folder / name, LABELS.get(name, name)) for name in names]
     raise InvalidInput(f"{folder} is not a results folder of `deltactl simulate` or `deltactl compare` "
                        "(it has no metrics.json or comparison.json)")
