@@ -17,9 +17,12 @@ SINGULARITY_THRESHOLD = 0.05
 def _as_states(name, a):
     """Validate a (3,) or (N, 3) array; return (array of shape (N, 3), is_batch)."""
     try:
-        arr = np.asarray(a, dtype=float)
+        raw = np.asarray(a)
+        if raw.dtype.kind == "c":  # casting would drop the imaginary part (a ComplexWarning only)
+            raise TypeError
+        arr = raw.astype(float)
     except (TypeError, ValueError):
-        raise InvalidInput(f"{name}={a!r} must be numbers of shape (3,) or (N, 3)") from None
+        raise InvalidInput(f"{name}={_short(a)} must be real numbers of shape (3,) or (N, 3)") from None
     if arr.ndim == 1 and arr.shape == (3,):
         batch = False
         arr = arr[None, :]
@@ -33,6 +36,12 @@ def _as_states(name, a):
         where = f"{name}[{i}]" if batch else name
         raise InvalidInput(f"{where}={_fmt(arr[i])} is not finite")
     return arr, batch
+
+
+def _short(a):
+    """``repr(a)``, cut to one short line (a refused batch may be large)."""
+    text = " ".join(repr(a).split())
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _fmt(v):

@@ -63,10 +63,11 @@ class _ParamsMethods:
     @classmethod
     def from_vector(cls, p, **plant):
         """Inverse of :meth:`as_vector` (the plant-only fields, e.g. ``torque_limit``, as keywords)."""
-        p = np.asarray(p, dtype=float).ravel()
+        p = np.asarray(p, dtype=object).ravel()
         if p.shape != (len(PARAM_NAMES),):
             raise InvalidInput(f"a parameter vector has {len(PARAM_NAMES)} entries, got {p.size}")
-        return cls(**dict(zip(PARAM_NAMES, (float(v) for v in p))), **plant)
+        # each entry is checked by __post_init__, which names the field of one that is not a number
+        return cls(**dict(zip(PARAM_NAMES, (v.item() if isinstance(v, np.generic) else v for v in p))), **plant)
 
     def as_dict(self):
         """``{name: value}`` of every field."""

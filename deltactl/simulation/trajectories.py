@@ -70,16 +70,27 @@ class CallableTrajectory(Trajectory):
     def __call__(self, t):
         t = np.asarray(t, float)
         try:
-            out = [np.asarray(a, float) for a in self.f(t)]
-            ok = len(out) == 3 and all(a.shape == (len(t), 3) for a in out)
+            out = _triple(self.f(t), (len(t), 3))
         except (TypeError, ValueError):
-            ok = False
-        if not ok:  # a scalar-time function: evaluate sample by sample
-            rows = [[np.asarray(a, float) for a in self.f(float(tk))] for tk in t]
-            if not rows or any(len(r) != 3 or any(a.shape != (3,) for a in r) for r in rows):
-                raise InvalidInput("trajectory function must return (x, dx, ddx), each of shape (N, 3) or (3,)")
+            out = None
+        if out is None:  # a scalar-time function: evaluate sample by sample
+            rows = [_triple(self.f(float(tk)), (3,)) for tk in t]
+            if not rows or any(r is None for r in rows):
+                raise InvalidInput("trajectory function must return (x, dx, ddx), three real arrays of shape "
+                                   "(N, 3) for N times or (3,) for one time")
             out = [np.array([r[i] for r in rows]) for i in range(3)]
         return tuple(out)
+
+
+def _triple(value, shape):
+    """``value`` as three real float arrays of ``shape``, or None if it is not that."""
+    try:
+        parts = [np.asarray(a) for a in value]
+    except (TypeError, ValueError):
+        return None
+    if len(parts) != 3 or any(a.dtype.kind not in "biuf" or a.shape != shape for a in parts):
+        return None
+    return [a.astype(float) for a in parts]
 
 
 def as_trajectory(traj):
