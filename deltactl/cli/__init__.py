@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from deltactl._version import __version__
+from deltactl.cli.held_warnings import held_warnings
 from deltactl.cli.options import Parser, UsageError
 from deltactl.errors import DeltactlError
 
@@ -93,8 +94,9 @@ def main(argv=None, stdout=None, stderr=None):
     stdout, stderr = stdout or sys.stdout, stderr or sys.stderr
     args = None
     try:
-        args = _parser().parse_args(argv)
-        return _dispatch(args, stdout, stderr)
+        with held_warnings(stderr):  # a refused command prints its one line, no warning before it
+            args = _parser().parse_args(argv)
+            return _dispatch(args, stdout, stderr)
     except UsageError as exc:
         print(f"deltactl: error: {exc}", file=stderr)
         return 2

@@ -217,3 +217,36 @@ def test_a_trajectory_function_returning_nonsense_is_refused(trajectory):
 
     with pytest.raises(InvalidInput, match="trajectory function must return"):
         simulate("ctc", duration=0.01, trajectory=trajectory)
+
+
+_WARN_THEN = """
+import sys, warnings
+from deltactl.model import mjcf
+from deltactl.errors import InvalidInput
+real = mjcf.export_mjcf
+def export(*a, **k):
+    warnings.warn("numpy noise", RuntimeWarning)
+    if sys.argv[1] == "refuse":
+        raise InvalidInput("refused")
+    return real(*a, **k)
+mjcf.export_mjcf = export
+from deltactl.cli import main
+sys.exit(main(["export-mjcf", "--out", "a.xml"]))
+"""
+
+
+@pytest.mark.parametrize("outcome", ["refuse", "succeed"])
+def test_warnings_are_shown_after_a_success_never_before_a_refusal(here, outcome):  # noqa: F811
+    import os
+    import subprocess
+    import sys
+
+    from tests import ROOT
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.run([sys.executable, "-c", _WARN_THEN, outcome], capture_output=True, text=True, env=env,
+                       timeout=120)
+    if outcome == "refuse":
+        assert p.returncode == 2 and p.stderr.strip() == "deltactl: error: refused", p.stderr
+    else:
+        assert p.returncode == 0 and "numpy noise" in p.stderr, p.stderr
