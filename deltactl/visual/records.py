@@ -13,7 +13,7 @@ from pathlib import Path
 from deltactl.contract import METRIC_KEYS
 from deltactl.errors import InvalidInput
 
-__all__ = ["read_json", "run_record", "comparison_names", "expected_rows", "check_rows"]
+__all__ = ["read_json", "run_record", "plan_record", "comparison_names", "expected_rows", "check_rows"]
 
 #: A run's folder name in a ``compare`` folder: one path component, no dots or separators.
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
@@ -79,6 +79,24 @@ def run_record(record, path):
     return record
 
 
+#: Fields of ``plan.json`` the visual tools read, and what they must be.
+_PLAN_FIELDS = {"method": _TEXT, "cycle_time_s": _NUMBER, "output_rate_Hz": _NUMBER}
+
+
+def plan_record(record, path):
+    """A ``plan.json`` checked field by field (see :func:`run_record`); its rows are
+    ``round(cycle_time_s output_rate_Hz) + 1`` (:func:`expected_rows`)."""
+    again = "rerun `deltactl plan`"
+    if not isinstance(record, dict):
+        raise InvalidInput(f"{path} is not a plan's record (a JSON object); {again}")
+    for key, what in _PLAN_FIELDS.items():
+        if not _is(record.get(key), what):
+            raise InvalidInput(f"{path}: {key} is {record[key]!r:.40}, not {what}; {again}")
+    if not isinstance(record.get("params"), dict):
+        raise InvalidInput(f"{path}: params is not a table of the robot's parameters; {again}")
+    return record
+
+
 def comparison_names(table, folder):
     """The run folders a ``comparison.json`` ``table`` names, each one plain name inside ``folder``."""
     path = Path(folder) / "comparison.json"
@@ -98,6 +116,9 @@ def expected_rows(record):
     ``floor(duration output_rate) + 1`` of a complete one; None if the record does not say."""
     if record.get("complete") is False:
         return record.get("samples")
+    if "cycle_time_s" in record:  # a plan
+        span = (record.get("cycle_time_s") or 0.0) * (record.get("output_rate_Hz") or 0.0)
+        return round(span) + 1 if math.isfinite(span) and span > 0 else None
     options = record.get("options") or {}
     duration, rate = options.get("duration"), options.get("output_rate")
     if duration is None or rate is None or not (math.isfinite(duration * rate) and duration * rate >= 0):
@@ -110,5 +131,5 @@ def check_rows(record, rows, csv_path):
     want = expected_rows(record)
     if want is not None and rows != want:
         cut = "cut short" if rows < want else "longer than its run"
-        raise InvalidInput(f"{csv_path} has {rows} samples where its metrics.json says {want}: it is {cut}; "
-                           "rerun the simulation")
+        raise InvalidInput(f"{csv_path} has {rows} samples where its record says {want}: it is {cut}; "
+                           "rerun the command that wrote it")

@@ -34,7 +34,7 @@ from deltactl._version import __version__
 from deltactl.contract import METRIC_KEYS
 from deltactl.errors import InvalidInput
 from deltactl.fileio import atomic_write
-from deltactl.visual.records import comparison_names, run_record
+from deltactl.visual.records import comparison_names, plan_record, run_record
 from deltactl.visual.runs import LABELS, read_json
 
 __all__ = ["write_report", "kind", "KINDS", "markdown_html"]
@@ -136,7 +136,7 @@ def _sweep(folder, animation):
 
 @kind("plan", "plan.json")
 def _plan(folder, animation):
-    rec = read_json(folder / "plan.json")
+    rec = plan_record(read_json(folder / "plan.json"), folder / "plan.json")
     sections = [_section("Horizon", _kv_table(rec)),
                 _section("Figure", _image(folder / "figure.png", "The planned motion"))]
     if animation:

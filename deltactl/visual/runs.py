@@ -17,7 +17,7 @@ from deltactl.contract import PARAM_NAMES, RUN_CSV_COLUMNS
 from deltactl.control.controllers import LABELS
 from deltactl.errors import InvalidInput
 from deltactl.model.params import Params
-from deltactl.visual.records import check_rows, comparison_names, read_json, run_record
+from deltactl.visual.records import check_rows, comparison_names, plan_record, read_json, run_record
 
 __all__ = ["Run", "read_json", "read_run", "read_plan", "find_runs", "LABELS"]
 
@@ -115,11 +115,10 @@ def read_plan(folder):
     The path drawn as desired is the plan's platform path; the robot is drawn from its joint angles.
     """
     folder = Path(folder)
-    record = read_json(folder / "plan.json")
-    if not isinstance(record, dict):
-        raise InvalidInput(f"{folder / 'plan.json'} is not a plan's record; rerun `deltactl plan`")
+    record = plan_record(read_json(folder / "plan.json"), folder / "plan.json")
     params = _params({"options": {"params": record.get("params")}}, folder / "plan.json")
     c = _read_csv(folder / "trajectory.csv", PLAN_COLUMNS, "plan")
+    check_rows(record, len(c["t"]), folder / "trajectory.csv")
     stack = lambda *n: np.column_stack([c[k] for k in n])  # noqa: E731
     return Run(label=f"plan: {record.get('method', 'cycle')}", t=c["t"], theta=stack("theta1", "theta2", "theta3"),
                x_d=stack("x", "y", "z"), u=stack("u1", "u2", "u3"), params=params)

@@ -109,7 +109,7 @@ def test_a_trajectory_cut_short_is_refused(runs, tmp_path):
     assert len(read_run(folder).t) == 51  # 0.05 s at 1 kHz, both ends
     lines = (folder / "trajectory.csv").read_text().splitlines(keepends=True)
     (folder / "trajectory.csv").write_text("".join(lines[:26]))  # cut at a line boundary
-    with pytest.raises(InvalidInput, match="25 samples where its metrics.json says 51: it is cut short"):
+    with pytest.raises(InvalidInput, match="25 samples where its record says 51: it is cut short"):
         find_runs(folder)
 
 
@@ -119,6 +119,33 @@ def test_animate_of_a_cut_trajectory_is_one_line(runs, tmp_path, capsys):
     (folder / "pd" / "trajectory.csv").write_text("".join(lines[:-3]))
     assert_one_line_error(*cli(["animate", folder], capsys), "cut short")
     assert not (folder / "animation.gif").exists()
+
+
+@pytest.fixture(scope="module")
+def plan_folder(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("plan") / "p"
+    assert main(["plan", "--method", "polynomial", "--out", str(folder)]) == 0
+    return folder
+
+
+@pytest.mark.parametrize("case", ["cut", "method a list", "cycle time text", "params text"])
+def test_a_plan_folder_read_back_is_validated(plan_folder, tmp_path, case):
+    from deltactl.visual.report import write_report
+    from deltactl.visual.runs import find_runs
+
+    folder = shutil.copytree(plan_folder, tmp_path / "p")
+    if case == "cut":
+        lines = (folder / "trajectory.csv").read_text().splitlines(keepends=True)
+        (folder / "trajectory.csv").write_text("".join(lines[: len(lines) // 2]))
+    else:
+        key, value = {"method a list": ("method", ["optimal"]), "cycle time text": ("cycle_time_s", "fast"),
+                      "params text": ("params", "paper")}[case]
+        _edit_json(folder / "plan.json", lambda r: r.update({key: value}))
+    with pytest.raises(InvalidInput, match="cut short" if case == "cut" else "plan.json"):
+        find_runs(folder)
+    if case != "cut":
+        with pytest.raises(InvalidInput, match="plan.json"):
+            write_report(folder, animation=False)
 
 
 # -- export-mjcf ---------------------------------------------------------------------------------------
