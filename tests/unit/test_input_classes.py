@@ -29,7 +29,8 @@ def test_an_option_is_never_read_by_its_prefix(here, capsys):  # noqa: F811
     (["export-mjcf", "--home", "-0.1,0,nan", "--out", "s"], ["--home", "not finite"]),
     (["export-mjcf", "--home", "nan,0,0.7", "--out", "s"], ["--home", "not finite"]),
     (["simulate", "--controller", "ctc", "--h", "-inf", "--out", "s"], ["h=-inf"]),
-], ids=["negative range", "negative point", "NaN point", "-inf"])
+    (["simulate", "--controller", "ctc", "--disturbance-scale", "-1", "--out", "s"], ["disturbance", ">= 0"]),
+], ids=["negative range", "negative point", "NaN point", "-inf", "negative disturbance amplitude"])
 def test_a_value_starting_with_a_minus_sign_is_a_value(here, capsys, args, words):  # noqa: F811
     assert_one_line_error(*cli(args, capsys), *words)
     assert not (here / "s").exists()
