@@ -21,6 +21,7 @@ import numpy as np
 
 from deltactl._version import __version__
 from deltactl.contract import BASE_PARAMETERS
+from deltactl.errors import InvalidInput
 from deltactl.fileio import Layout, StagedFolder, atomic_write
 from deltactl.identification.estimate import ASSUMPTION, PHYSICAL_NAMES
 from deltactl.visual.report import _image, _section, kind, markdown_html
@@ -128,7 +129,10 @@ def _identification_page(folder, animation):
     """The report page of an identification folder (registered with ``deltactl report``)."""
     read_json(folder / "identified.json")
     md = folder / "identified.md"
-    body = markdown_html(md.read_text(encoding="utf-8"), shift=1) if md.is_file() else ""
+    try:
+        body = markdown_html(md.read_text(encoding="utf-8"), shift=1) if md.is_file() else ""
+    except UnicodeDecodeError:
+        raise InvalidInput(f"{md} is not UTF-8 text; rerun `deltactl identify`") from None
     return "Identified base parameters", [
         _section("Identification", body),
         _section("Torques", _image(folder / "figure.png", "Measured and predicted joint torques"))]

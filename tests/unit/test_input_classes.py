@@ -278,3 +278,22 @@ def test_warnings_are_shown_after_a_success_never_before_a_refusal(here, outcome
         assert p.returncode == 2 and p.stderr.strip() == "deltactl: error: refused", p.stderr
     else:
         assert p.returncode == 0 and "numpy noise" in p.stderr, p.stderr
+
+
+@pytest.mark.parametrize("gains", [5, "Kp", [("Kp", 1)]])
+def test_gains_that_are_not_a_mapping_are_refused(gains):
+    from deltactl.errors import DeltactlError
+    from deltactl.simulation.runner import simulate
+
+    with pytest.raises(DeltactlError, match="gains="):  # InvalidType: a wrong kind of value
+        simulate("ctc", duration=0.01, gains=gains)
+
+
+def test_a_report_of_a_damaged_identified_md_is_one_line(tmp_path):
+    from deltactl.identification import output  # noqa: F401 - registers the identification page
+    from deltactl.visual.report import write_report
+
+    (tmp_path / "identified.json").write_text("{}")
+    (tmp_path / "identified.md").write_bytes(b"\xff\xfe\xfa not text")
+    with pytest.raises(InvalidInput, match="identified.md is not UTF-8"):
+        write_report(tmp_path, animation=False)
