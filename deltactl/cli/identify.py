@@ -86,7 +86,7 @@ def _excite(args, stdout):
         raise InvalidInput(f"{out} exists; pass --force to replace it")
     if not out.parent.is_dir():
         raise InvalidInput(f"cannot write {out}: the folder {out.parent} does not exist")
-    if not os.access(out.parent, os.W_OK | os.X_OK):  # refused before the optimisation, not after it
+    if not os.access(out.parent, os.W_OK | os.X_OK):  # refused before the optimisation
         raise InvalidInput(f"cannot write {out}: the folder {out.parent} is not writable")
     e = design_excitation(_robot(args), period=args.period, harmonics=args.harmonics, speed_limit=args.speed_limit,
                           torque_limit=args.torque_limit, seed=args.seed, max_iter=args.max_iter)

@@ -30,7 +30,8 @@ def _point(text):
     if len(vals) != 3:
         raise argparse.ArgumentTypeError(f"{text!r}: give three numbers X,Y,Z (m)")
     if not all(math.isfinite(v) for v in vals):
-        raise argparse.ArgumentTypeError(f"{text!r} is not finite: give three finite numbers X,Y,Z (m)")
+        raise argparse.ArgumentTypeError(f"{text!r} is not finite: give three finite "
+                                         "numbers X,Y,Z (m)")
     return tuple(vals)
 
 

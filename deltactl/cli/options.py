@@ -43,7 +43,7 @@ class UsageError(Exception):
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line and exit code 2, and an option is only its full name.
+    """argparse, but a usage error is one line and exit code 2, and an option is its full name.
 
     Prefix matching is off (``allow_abbrev=False``) for the command and every sub-command: with it,
     ``--robot`` of a command that only has ``--robot-param`` would silently mean the latter.

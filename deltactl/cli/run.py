@@ -74,7 +74,7 @@ def _sensing(args, pre, mode):
 
     given = {field: getattr(args, opt) for opt, field in SENSING_OPTIONS.items() if getattr(args, opt) is not None}
     if mode != "sampled":
-        # --control-rate is the sampled mode's too: given (zero included), it is refused like the others
+        # --control-rate is the sampled mode's too: given (zero included), it is refused here
         named = [*given] + (["control_rate"] if args.control_rate is not None else [])
         if named:
             raise InvalidInput(f"--{named[0].replace('_', '-')} applies to the sampled mode; "
@@ -101,7 +101,7 @@ def _setup(args, names):
     mode = args.mode or pre.mode
     sensing = _sensing(args, pre, mode)
     robot = Delta(params)
-    rate = pre.control_rate if args.control_rate is None else args.control_rate  # 0 is a value: refused
+    rate = pre.control_rate if args.control_rate is None else args.control_rate  # 0 is a value
     horizon = Horizon(robot, duration=args.duration, trajectory=traj, h=args.h, mode=mode,
                 control_rate=rate, output_rate=args.output_rate)
     scale = pre.disturbance_scale if args.disturbance_scale is None else args.disturbance_scale

@@ -34,7 +34,8 @@ def add_command(sub):
     a("--noise", default="0:0", metavar="LO:HI", help="range of the angle noise, rad (sampled mode; default none)")
     a("--mode", choices=("continuous", "sampled"), default="continuous",
       help="control law inside the ODE (default) or zero-order hold at --control-rate")
-    a("--control-rate", type=number, default=None, help="sampled-mode control rate, Hz (default 1000)")
+    a("--control-rate", type=number, default=None,
+      help="sampled-mode control rate, Hz (default 1000)")
     a("--seed", type=integer, default=0, help="seed of every draw (default 0)")
     a("--scheduler", default=None, metavar="ADDRESS",
       help="Dask scheduler address (tcp://host:8786), 'serial' (in-process) or 'local' "

@@ -339,7 +339,8 @@ def make_controller(controller, gains=None):
         For an unknown controller or option, or an invalid value (naming it).
     """
     if gains is not None and not isinstance(gains, Mapping):
-        raise InvalidType(f"gains={gains!r}: give a mapping of gain names to values, e.g. {{'Kp': 200}}")
+        raise InvalidType(f"gains={gains!r}: give a mapping of gain names to values, "
+                          "e.g. {'Kp': 200}")
     gains = {k: v for k, v in dict(gains or {}).items() if v is not None}
     if isinstance(controller, _Controller):
         cls, base = type(controller), controller

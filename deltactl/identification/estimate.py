@@ -33,15 +33,21 @@ import numpy as np
 
 from deltactl.contract import BASE_NAMES, BASE_PARAMETERS
 from deltactl.errors import InvalidInput
-from deltactl.identification.logs import DEFAULT_CUTOFF, check_explainable, filtered_rows, read_log
+from deltactl.identification.logs import (
+    DEFAULT_CUTOFF,
+    check_explainable,
+    filtered_rows,
+    read_log,
+)
 
 __all__ = ["Identification", "identify", "weighted_least_squares", "physical_parameters", "identified_params",
            "MAX_INFLATION", "MAX_RELATIVE_STD", "PHYSICAL_NAMES", "ASSUMPTION"]
 
 #: Largest variance inflation of a base parameter's column accepted (see the module notes).
 MAX_INFLATION = 1e4
-#: Smallest eigenvalue of the information matrix (unit-norm columns), relative to its largest, before the solve:
-#: below it the matrix is singular to round-off (the variance inflations then refuse far earlier).
+#: Smallest eigenvalue of the information matrix (unit-norm columns) relative to its largest,
+#: checked before the solve: below it the matrix is singular to round-off (the variance
+#: inflations refuse far earlier).
 MIN_INFORMATION = 1e-13
 #: Largest relative standard deviation accepted for a mass or inertia combination (the friction parameters
 #: may be zero: they are judged by their variance inflation alone).
@@ -159,21 +165,23 @@ def _excitation(Y, sigma, path):
 
 
 def _conditioned(rows, path):
-    """Before any solve: the filtered equations are finite, and the information matrix of the regressor
-    with unit-norm columns is not numerically singular (a log that excites nothing)."""
+    """Before any solve: the filtered equations are finite, and the information matrix of the
+    regressor with unit-norm columns is not numerically singular (a log that excites nothing)."""
     if not (np.all(np.isfinite(rows.Y)) and np.all(np.isfinite(rows.u))):
-        raise InvalidInput(f"log {path}: its filtered angles or torques are not finite (angles or rates too "
-                           "large for the model); check the log's units (s, rad, N m)")
+        raise InvalidInput(f"log {path}: its filtered angles or torques are not finite (angles or "
+                           "rates too large for the model); check the log's units (s, rad, N m)")
     A = rows.Y.reshape(-1, rows.Y.shape[2])
     norms = np.linalg.norm(A, axis=0)
     if not np.all(norms > 0):
         name = BASE_NAMES[int(np.argmin(norms))]
-        raise InvalidInput(f"log {path} does not excite the base parameter {name} (its regressor column is zero); "
-                           "record it along an excitation trajectory (deltactl excite)")
+        raise InvalidInput(f"log {path} does not excite the base parameter {name} (its regressor "
+                           "column is zero); record it along an excitation trajectory "
+                           "(deltactl excite)")
     eig = np.linalg.eigvalsh((A / norms).T @ (A / norms))
     if not eig[0] > MIN_INFORMATION * eig[-1]:
-        raise InvalidInput(f"log {path} does not excite the base parameters (its information matrix is "
-                           f"singular, condition {eig[-1] / max(eig[0], 1e-300):.3g}); record it along an "
+        cond = eig[-1] / max(eig[0], 1e-300)
+        raise InvalidInput(f"log {path} does not excite the base parameters (its information "
+                           f"matrix is singular, condition {cond:.3g}); record it along an "
                            "excitation trajectory (deltactl excite)")
 
 

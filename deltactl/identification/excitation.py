@@ -45,11 +45,12 @@ MAX_PERIOD = 120.0
 #: Lowest rate (Hz) the highest harmonic ``K / T`` may have: identify's default filter cut-off
 #: (:data:`deltactl.identification.logs.DEFAULT_CUTOFF`) would remove a faster one from the log.
 MAX_HARMONIC_HZ = 30.0
-#: Most SLSQP iterations (the default 60 reaches the optimum of the table in docs/identification.md).
+#: Most SLSQP iterations (the default 60 reaches the optima of docs/identification.md's table).
 MAX_ITER = 10000
 #: Largest condition number of a designed excitation, sqrt of identify's largest variance inflation
-#: (:data:`deltactl.identification.estimate.MAX_INFLATION`): designs reach 3.3 (docs/identification.md),
-#: random ones of the class 10 to 16; one of 1e2 or more excites some parameter too little to trust.
+#: (:data:`deltactl.identification.estimate.MAX_INFLATION`): designs reach 3.3
+#: (docs/identification.md), random ones of the class 10 to 16; one of 1e2 or more excites some
+#: parameter too little to trust.
 MAX_CONDITION = math.sqrt(MAX_INFLATION)
 #: Columns of the trajectory file ``deltactl excite`` writes (1 kHz); ``t,x,y,z`` is the platform path.
 CSV_COLUMNS = ("t", "x", "y", "z", "theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3",
@@ -318,8 +319,9 @@ def design_excitation(robot, period=5.0, harmonics=5, speed_limit=None, torque_l
     """
     from deltactl.validation import integer, positive
 
-    period, harmonics = positive(period, "period"), integer(harmonics, "harmonics", minimum=2, maximum=20)
-    _check_period(period, harmonics)  # one harmonic cannot start and end at rest and move (minimum 2)
+    # one harmonic cannot start and end at rest and move: at least 2
+    period, harmonics = positive(period, "period"), integer(harmonics, "harmonics", 2, 20)
+    _check_period(period, harmonics)
     max_iter = integer(max_iter, "max-iter", minimum=1, maximum=MAX_ITER)
     seed = integer(seed, "seed", minimum=0)
     speed, torque = default_limits(robot)
@@ -341,8 +343,9 @@ def design_excitation(robot, period=5.0, harmonics=5, speed_limit=None, torque_l
         raise InvalidInput("the excitation design violated its limits between grid points; "
                            "use fewer --harmonics or a longer --period")
     if not cond <= MAX_CONDITION:
-        raise InvalidInput(f"a {period:g} s period cannot excite the base parameters within the limits "
-                           f"(condition number {cond:.3g} > {MAX_CONDITION:g}); give a longer --period")
+        raise InvalidInput(f"a {period:g} s period cannot excite the base parameters within the "
+                           f"limits (condition number {cond:.3g} > {MAX_CONDITION:g}); give a "
+                           "longer --period")
     randoms = np.array([_dense(FourierTrajectory.from_vector(robot, period, harmonics, z))[-1] for z in starts])
     return Excitation(traj, cond, randoms, nit, message, np.max(np.abs(dth), axis=0),
                       np.max(np.abs(u), axis=0), smin, speed, torque)
@@ -352,11 +355,13 @@ def _check_period(period, harmonics):
     """Refuse a period whose samples would not fit (:data:`MAX_PERIOD`) or whose highest harmonic
     is faster than :data:`MAX_HARMONIC_HZ`, before any work."""
     if period > MAX_PERIOD:
-        raise InvalidInput(f"period={period:g} s is longer than {MAX_PERIOD:g} s ({period * 1000:.3g} "
-                           "samples at 1 kHz); log several periods of a shorter one instead")
+        raise InvalidInput(f"period={period:g} s is longer than {MAX_PERIOD:g} s "
+                           f"({period * 1000:.3g} samples at 1 kHz); log several periods of a "
+                           "shorter one instead")
     if harmonics / period > MAX_HARMONIC_HZ:
-        raise InvalidInput(f"period={period:g} s puts harmonic {harmonics} at {harmonics / period:.3g} Hz, "
-                           f"above identify's {MAX_HARMONIC_HZ:g} Hz filter: give a period of at least "
+        raise InvalidInput(f"period={period:g} s puts harmonic {harmonics} at "
+                           f"{harmonics / period:.3g} Hz, above identify's {MAX_HARMONIC_HZ:g} "
+                           f"Hz filter: give a period of at least "
                            f"{harmonics / MAX_HARMONIC_HZ:.3g} s")
 
 

@@ -155,31 +155,35 @@ def check_cutoff(cutoff, rate=None):
         raise InvalidInput(f"cut-off {cutoff!r} Hz must be a positive finite frequency (default "
                            f"{DEFAULT_CUTOFF:g})")
     if rate is not None and not c < 0.5 * rate:
-        raise InvalidInput(f"cut-off {c:g} Hz must be below half the log's rate ({0.5 * rate:g} Hz)")
+        raise InvalidInput(f"cut-off {c:g} Hz must be below half the log's rate "
+                           f"({0.5 * rate:g} Hz)")
     return c
 
 
 def check_explainable(log, robot):
     """Refuse, in one line saying why, a log ``robot``'s model cannot explain: angles beyond
-    :data:`MAX_ANGLE` (degrees, or not joint angles), angles where the loops cannot close (outside the
-    workspace), or torques that are all zero (nothing drives the motion)."""
+    :data:`MAX_ANGLE` (degrees, or not joint angles), angles where the loops cannot close
+    (outside the workspace), or torques that are all zero (nothing drives the motion)."""
     from deltactl.identification.base import evaluate
 
     big = np.abs(log.theta) > MAX_ANGLE
     if big.any():
         k, j = np.argwhere(big)[0]
-        raise InvalidInput(f"log {log.path}: theta{j + 1} = {log.theta[k, j]:.6g} at t = {log.t[k]:.6g} s is "
-                           f"beyond pi rad; the angles must be in radians (degrees? multiply by pi/180)")
+        raise InvalidInput(f"log {log.path}: theta{j + 1} = {log.theta[k, j]:.6g} at "
+                           f"t = {log.t[k]:.6g} s is beyond pi rad; the angles must be in radians "
+                           "(degrees? multiply by pi/180)")
     x = evaluate(robot, "fk", log.theta)[0][:, :, 0]
     open_ = ~np.all(np.isfinite(x), axis=1)
     if open_.any():
         k = int(np.argmax(open_))
         angles = ", ".join(f"{v:.4g}" for v in log.theta[k])
-        raise InvalidInput(f"log {log.path}: at t = {log.t[k]:.6g} s the angles ({angles}) rad are outside "
+        raise InvalidInput(f"log {log.path}: at t = {log.t[k]:.6g} s the angles ({angles}) rad "
+                           "are outside "
                            "this robot's workspace (its loops cannot close); check the "
                            "angles' zero and sign, and --robot/--robot-param")
     if not np.any(log.u):
-        raise InvalidInput(f"log {log.path}: its torques are all zero, so they cannot explain the motion; "
+        raise InvalidInput(f"log {log.path}: its torques are all zero, so they cannot explain the "
+                           "motion; "
                            "log the joint torques (N m) in u1, u2, u3")
 
 

@@ -22,7 +22,8 @@ def _as_states(name, a):
             raise TypeError
         arr = raw.astype(float)
     except (TypeError, ValueError):
-        raise InvalidInput(f"{name}={_short(a)} must be real numbers of shape (3,) or (N, 3)") from None
+        raise InvalidInput(f"{name}={_short(a)} must be real numbers of shape (3,) or (N, 3)") \
+            from None
     if arr.ndim == 1 and arr.shape == (3,):
         batch = False
         arr = arr[None, :]

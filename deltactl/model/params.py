@@ -67,7 +67,8 @@ class _ParamsMethods:
         if p.shape != (len(PARAM_NAMES),):
             raise InvalidInput(f"a parameter vector has {len(PARAM_NAMES)} entries, got {p.size}")
         # each entry is checked by __post_init__, which names the field of one that is not a number
-        return cls(**dict(zip(PARAM_NAMES, (v.item() if isinstance(v, np.generic) else v for v in p))), **plant)
+        values = (v.item() if isinstance(v, np.generic) else v for v in p)
+        return cls(**dict(zip(PARAM_NAMES, values)), **plant)
 
     def as_dict(self):
         """``{name: value}`` of every field."""

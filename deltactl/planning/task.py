@@ -35,10 +35,10 @@ STANDARD_ACROSS, STANDARD_LIFT = 0.305, 0.025
 #: the 0.2 m circle at 1 rev/s); the same headroom over the paper's task (its circle: 4.93 N m) gives 40.6 N m,
 #: rounded to 40.  It also covers every torque the paper's study applies (SMC's peak, 36.5 N m).
 PAPER_TORQUE_LIMIT = 40.0
-#: Largest torque limit accepted, as a multiple of the largest torque holding the platform at rest on the
-#: path: the cycle time falls as 1/sqrt(limit), and at 200 x (533 N m on the paper's robot) the optimal
-#: cycle takes 64 ms, 65 samples at 1 kHz, whose open-loop replay stays within 4.7e-5 m of the 1e-4 m
-#: allowed; at 1500 x (4000 N m) the replay misses by 6.4e-4 m.
+#: Largest torque limit accepted, as a multiple of the largest torque holding the platform at rest
+#: on the path: the cycle time falls as 1/sqrt(limit), and at 200 x (533 N m on the paper's robot)
+#: the optimal cycle takes 64 ms, 65 samples at 1 kHz, whose open-loop replay stays within 4.7e-5 m
+#: of the 1e-4 m allowed; at 1500 x (4000 N m) the polynomial cycle's replay misses by 6.4e-4 m.
 MAX_TORQUE_RATIO = 200.0
 #: Points per metre at which the path is checked against the workspace, singularities and static torque.
 PATH_SAMPLES = 5000
@@ -193,8 +193,9 @@ def check_task(robot, task):
                            f"{task.payload:g} kg of payload at rest at {_where(x[k])} (it needs {hold[k]:.3g} N m): "
                            "raise --torque-limit or lower --payload")
     if task.limits.torque > MAX_TORQUE_RATIO * hold[k]:
-        raise InvalidInput(f"a torque limit of {task.limits.torque:g} N m is over {MAX_TORQUE_RATIO:g} times the "
-                           f"{hold[k]:.3g} N m that holds the platform on the path: no motor reaches it, and a "
-                           "cycle that fast is too short to sample at 1 kHz and verify; give --torque-limit "
-                           f"at most {MAX_TORQUE_RATIO * hold[k]:.4g}")
+        raise InvalidInput(f"a torque limit of {task.limits.torque:g} N m is over "
+                           f"{MAX_TORQUE_RATIO:g} times the {hold[k]:.3g} N m that holds the "
+                           "platform on the path: no motor reaches it, and a cycle that fast is "
+                           "too short to sample at 1 kHz and verify; give --torque-limit at most "
+                           f"{MAX_TORQUE_RATIO * hold[k]:.4g}")
     return path

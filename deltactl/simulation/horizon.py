@@ -197,7 +197,7 @@ class Horizon:
             raise InvalidInput(f"disturbance={disturbance!r}: give True/False, a scale or f(t)") from None
         if not math.isfinite(scale):
             raise InvalidInput(f"disturbance scale {disturbance!r} is not finite")
-        if scale < 0:  # an amplitude, as the sweep's ranges require; f(t) gives any other disturbance
+        if scale < 0:  # an amplitude, as the sweep's ranges require; f(t) gives any other
             raise InvalidInput(f"disturbance scale {disturbance!r} must be >= 0 (an amplitude); "
                                "give f(t) for another disturbance")
         return None, scale

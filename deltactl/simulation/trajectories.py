@@ -76,8 +76,8 @@ class CallableTrajectory(Trajectory):
         if out is None:  # a scalar-time function: evaluate sample by sample
             rows = [_triple(self.f(float(tk)), (3,)) for tk in t]
             if not rows or any(r is None for r in rows):
-                raise InvalidInput("trajectory function must return (x, dx, ddx), three real arrays of shape "
-                                   "(N, 3) for N times or (3,) for one time")
+                raise InvalidInput("trajectory function must return (x, dx, ddx), three real "
+                                   "arrays of shape (N, 3) for N times or (3,) for one time")
             out = [np.array([r[i] for r in rows]) for i in range(3)]
         return tuple(out)
 

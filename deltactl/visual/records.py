@@ -1,6 +1,7 @@
-"""The records of a results folder read back (``metrics.json``, ``comparison.json``), validated like
-user input: every field the animation and the report use has the type they need, a name never leads
-outside its folder, and a ``trajectory.csv`` holds the rows its record says it has.
+"""The records of a results folder read back (``metrics.json``, ``comparison.json``,
+``plan.json``), validated like user input: every field the animation and the report use has
+the type they need, a name never leads outside its folder, and a ``trajectory.csv`` holds the
+rows its record says it has.
 
 Each problem is an :class:`~deltactl.errors.InvalidInput` naming the file and the field.
 """
@@ -13,14 +14,27 @@ from pathlib import Path
 from deltactl.contract import METRIC_KEYS
 from deltactl.errors import InvalidInput
 
-__all__ = ["read_json", "run_record", "plan_record", "comparison_names", "expected_rows", "check_rows"]
+__all__ = [
+    "read_json",
+    "run_record",
+    "plan_record",
+    "comparison_names",
+    "expected_rows",
+    "check_rows",
+]
 
 #: A run's folder name in a ``compare`` folder: one path component, no dots or separators.
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
-#: Fields of a run's record the visual tools read, and what they must be (None is allowed for each).
+#: Fields of a run's record the visual tools read, and what they must be (each may be None).
 _NUMBER, _TEXT = "a number", "text"
-_FIELDS = {**{k: _NUMBER for k in METRIC_KEYS}, "message": _TEXT, "deltactl_version": _TEXT,
-           "source_hash": _TEXT, "casadi_version": _TEXT, "samples": "a whole number"}
+_FIELDS = {
+    **{k: _NUMBER for k in METRIC_KEYS},
+    "message": _TEXT,
+    "deltactl_version": _TEXT,
+    "source_hash": _TEXT,
+    "casadi_version": _TEXT,
+    "samples": "a whole number",
+}
 _OPTIONS = {"controller": _TEXT, "duration": _NUMBER, "output_rate": _NUMBER}
 
 
@@ -29,10 +43,14 @@ def read_json(path):
     try:
         return json.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise InvalidInput(f"{path} is missing: animate takes a folder written by `deltactl simulate` "
-                           "or `deltactl compare`") from None
+        raise InvalidInput(
+            f"{path} is missing: animate takes a folder written by `deltactl simulate` "
+            "or `deltactl compare`"
+        ) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise InvalidInput(f"{path} cannot be read as JSON ({exc}); rerun the simulation") from None
+        raise InvalidInput(
+            f"{path} cannot be read as JSON ({exc}); rerun the simulation"
+        ) from None
 
 
 def _is(value, what):
@@ -46,7 +64,7 @@ def _is(value, what):
 
 
 def run_record(record, path):
-    """``record`` (a run's ``metrics.json``, or an entry of ``comparison.json``) checked field by field.
+    """``record`` (a run's ``metrics.json``, or an entry of ``comparison.json``), field by field.
 
     Parameters
     ----------
@@ -67,15 +85,21 @@ def run_record(record, path):
         if not _is(record.get(key), what):
             raise InvalidInput(f"{path}: {key} is {record[key]!r}, not {what}; {again}")
     if not isinstance(record.get("complete", True), bool):
-        raise InvalidInput(f"{path}: complete is {record['complete']!r}, not true or false; {again}")
+        raise InvalidInput(
+            f"{path}: complete is {record['complete']!r}, not true or false; {again}"
+        )
     options = record.get("options", {})
     if not isinstance(options, dict):
         raise InvalidInput(f"{path}: options is {options!r:.40}, not a table of options; {again}")
     for key, what in _OPTIONS.items():
         if not _is(options.get(key), what):
-            raise InvalidInput(f"{path}: options.{key} is {options[key]!r:.40}, not {what}; {again}")
+            raise InvalidInput(
+                f"{path}: options.{key} is {options[key]!r:.40}, not {what}; {again}"
+            )
     if not isinstance(options.get("params", {}), dict):
-        raise InvalidInput(f"{path}: options.params is not a table of the robot's parameters; {again}")
+        raise InvalidInput(
+            f"{path}: options.params is not a table of the robot's parameters; {again}"
+        )
     return record
 
 
@@ -98,7 +122,7 @@ def plan_record(record, path):
 
 
 def comparison_names(table, folder):
-    """The run folders a ``comparison.json`` ``table`` names, each one plain name inside ``folder``."""
+    """The runs ``comparison.json``'s ``table`` names, each a plain folder name in ``folder``."""
     path = Path(folder) / "comparison.json"
     if not isinstance(table, dict) or not table:
         raise InvalidInput(f"{path} names no controllers; rerun `deltactl compare`")
@@ -106,8 +130,10 @@ def comparison_names(table, folder):
     for name in table:
         inside = _NAME.match(name) and (Path(folder) / name).resolve().parent == root
         if not inside:
-            raise InvalidInput(f"{path} names the run {name!r}, which is not a folder inside {folder}; "
-                               "rerun `deltactl compare`")
+            raise InvalidInput(
+                f"{path} names the run {name!r}, which is not a folder inside {folder}; "
+                "rerun `deltactl compare`"
+            )
     return list(table)
 
 
@@ -121,15 +147,21 @@ def expected_rows(record):
         return round(span) + 1 if math.isfinite(span) and span > 0 else None
     options = record.get("options") or {}
     duration, rate = options.get("duration"), options.get("output_rate")
-    if duration is None or rate is None or not (math.isfinite(duration * rate) and duration * rate >= 0):
+    if (
+        duration is None
+        or rate is None
+        or not (math.isfinite(duration * rate) and duration * rate >= 0)
+    ):
         return None
     return math.floor(duration * rate + 1e-6) + 1
 
 
 def check_rows(record, rows, csv_path):
-    """Refuse a ``trajectory.csv`` of ``rows`` rows that is shorter or longer than its record says."""
+    """Refuse a ``trajectory.csv`` of ``rows`` rows, shorter or longer than its record says."""
     want = expected_rows(record)
     if want is not None and rows != want:
         cut = "cut short" if rows < want else "longer than its run"
-        raise InvalidInput(f"{csv_path} has {rows} samples where its record says {want}: it is {cut}; "
-                           "rerun the command that wrote it")
+        raise InvalidInput(
+            f"{csv_path} has {rows} samples where its record says {want}: it is {cut}; "
+            "rerun the command that wrote it"
+        )

@@ -89,7 +89,8 @@ def write_report(results_dir, animation=True):
 def _comparison(folder, animation):
     table = read_json(folder / "comparison.json")
     names = comparison_names(table, folder)
-    records = {LABELS.get(n, n): run_record(table[n], f"{folder / 'comparison.json'} ({n})") for n in names}
+    records = {LABELS.get(n, n): run_record(table[n], f"{folder / 'comparison.json'} ({n})")
+               for n in names}
     figures = [("Comparison", [_image(folder / "comparison.png", "Errors and torques of the controllers")]),
                ("Each controller", [_image(folder / n / "figure.png", f"{LABELS.get(n, n)}: platform path, "
                                            "tracking errors, torques") for n in table])]
@@ -124,8 +125,8 @@ def _sweep(folder, animation):
     rec = read_json(folder / "sweep.json")
     summary = folder / "summary.md"
     try:
-        body = markdown_html(summary.read_text(encoding="utf-8"), shift=2) if summary.is_file() else \
-            _missing(summary)
+        text = summary.read_text(encoding="utf-8") if summary.is_file() else None
+        body = _missing(summary) if text is None else markdown_html(text, shift=2)
     except UnicodeDecodeError:
         raise InvalidInput(f"{summary} is not UTF-8 text; rerun `deltactl sweep`") from None
     sections = [_section("Summary", body),

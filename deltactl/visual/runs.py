@@ -17,7 +17,13 @@ from deltactl.contract import PARAM_NAMES, RUN_CSV_COLUMNS
 from deltactl.control.controllers import LABELS
 from deltactl.errors import InvalidInput
 from deltactl.model.params import Params
-from deltactl.visual.records import check_rows, comparison_names, plan_record, read_json, run_record
+from deltactl.visual.records import (
+    check_rows,
+    comparison_names,
+    plan_record,
+    read_json,
+    run_record,
+)
 
 __all__ = ["Run", "read_json", "read_run", "read_plan", "find_runs", "LABELS"]
 

@@ -8,13 +8,18 @@ import numpy as np
 import pytest
 
 from deltactl.cli import main
-from tests.unit.test_identification_cli import cli, one_line_error, synthetic, trajectory, write_log  # noqa: F401
+from tests.unit.test_identification_cli import cli, one_line_error, synthetic, write_log  # noqa: I001
+from tests.unit.test_identification_cli import trajectory  # noqa: F401 - the fixture
 
 
 def _logs(tmp_path, traj):
     t, th, u = synthetic(traj)
     outside = th.copy()
-    outside[100:] = (-1.966, 2.871, 1.866)  # rad: the rods cannot reach one platform, the loops open
+    outside[100:] = (
+        -1.966,
+        2.871,
+        1.866,
+    )  # rad: the rods cannot reach one platform, the loops open
     return {
         "degrees": (write_log(tmp_path / "deg.csv", t, np.degrees(th), u), ["radians", "degrees"]),
         "outside the workspace": (write_log(tmp_path / "out.csv", t, outside, u), ["workspace"]),
@@ -23,7 +28,7 @@ def _logs(tmp_path, traj):
 
 
 @pytest.mark.parametrize("case", ["degrees", "outside the workspace", "zero torques"])
-def test_a_log_the_model_cannot_explain_is_refused_saying_why(case, tmp_path, capsys, trajectory):  # noqa: F811
+def test_an_unexplainable_log_is_refused(case, tmp_path, capsys, trajectory):  # noqa: F811
     log, words = _logs(tmp_path, trajectory)[case]
     code, _, err = cli(capsys, log, "--out", tmp_path / "id")
     one_line_error(code, err, *words)
@@ -39,7 +44,9 @@ def test_a_validation_log_in_degrees_is_refused(tmp_path, capsys, trajectory):  
 
 
 @pytest.mark.parametrize("cutoff", ["0", "nan", "-5", "inf", "1e300"])
-def test_a_cutoff_that_is_not_a_frequency_below_nyquist_is_refused(cutoff, tmp_path, capsys, trajectory):  # noqa: F811
+def test_a_cutoff_that_is_not_a_frequency_below_nyquist_is_refused(
+    cutoff, tmp_path, capsys, trajectory
+):  # noqa: F811
     log = write_log(tmp_path / "log.csv", *synthetic(trajectory, duration=2.0))
     code, _, err = cli(capsys, log, "--cutoff", cutoff, "--out", tmp_path / "id")
     one_line_error(code, err, "cut-off")
@@ -52,13 +59,17 @@ def excite(capsys, *args):
     return code, cap.err.strip().splitlines()
 
 
-@pytest.mark.parametrize("args, words", [
-    (("--seed", "-1"), ["seed", ">= 0"]),
-    (("--period", "1e9"), ["period", "longer than"]),
-    (("--period", "2000", "--max-iter", "3"), ["period", "longer than"]),
-    (("--period", "1e-6"), ["period", "Hz"]),
-    (("--max-iter", "1e9"), ["max-iter", "<="]),
-], ids=["negative seed", "period 1e9", "period 2000", "period 1e-6", "max-iter 1e9"])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (("--seed", "-1"), ["seed", ">= 0"]),
+        (("--period", "1e9"), ["period", "longer than"]),
+        (("--period", "2000", "--max-iter", "3"), ["period", "longer than"]),
+        (("--period", "1e-6"), ["period", "Hz"]),
+        (("--max-iter", "1e9"), ["max-iter", "<="]),
+    ],
+    ids=["negative seed", "period 1e9", "period 2000", "period 1e-6", "max-iter 1e9"],
+)
 def test_excite_refuses_up_front(args, words, tmp_path, capsys, monkeypatch):
     from deltactl.identification import excitation
 
@@ -72,16 +83,22 @@ def test_excite_refuses_up_front(args, words, tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "e.csv").exists()
 
 
-def test_excite_refuses_an_unwritable_folder_before_the_optimisation(tmp_path, capsys, monkeypatch):
+def test_excite_refuses_an_unwritable_folder_before_the_optimisation(
+    tmp_path, capsys, monkeypatch
+):
     from deltactl.cli import identify
     from deltactl.identification import excitation
 
-    monkeypatch.setattr(excitation, "design_excitation", lambda *a, **k: pytest.fail("the design started"))
+    monkeypatch.setattr(
+        excitation, "design_excitation", lambda *a, **k: pytest.fail("the design started")
+    )
     folder = tmp_path / "ro"
     folder.mkdir()
     folder.chmod(0o500)
     real = os.access  # root may write anywhere: the folder is then read-only by os.access alone
-    monkeypatch.setattr(identify.os, "access", lambda p, m: False if str(p) == str(folder) else real(p, m))
+    monkeypatch.setattr(
+        identify.os, "access", lambda p, m: False if str(p) == str(folder) else real(p, m)
+    )
     try:
         code, err = excite(capsys, "--out", folder / "e.csv")
     finally:
@@ -91,9 +108,18 @@ def test_excite_refuses_an_unwritable_folder_before_the_optimisation(tmp_path, c
 
 
 def test_a_period_that_cannot_excite_the_parameters_is_refused(tmp_path, capsys):
-    # 0.1 s passes the harmonic check (20 Hz at most) but the speed limit keeps it too small to excite
-    code, err = excite(capsys, "--out", tmp_path / "e.csv", "--period", "0.1", "--harmonics", "2",
-                       "--max-iter", "3")
+    # 0.1 s passes the harmonic check (20 Hz at most); the speed limit keeps it too small to excite
+    code, err = excite(
+        capsys,
+        "--out",
+        tmp_path / "e.csv",
+        "--period",
+        "0.1",
+        "--harmonics",
+        "2",
+        "--max-iter",
+        "3",
+    )
     one_line_error(code, err, "cannot excite", "condition number")
     assert not (tmp_path / "e.csv").exists()
 

@@ -13,7 +13,8 @@ from deltactl.cli import main
 from deltactl.errors import InvalidInput
 from tests.unit.test_cli import assert_one_line_error, cli, here  # noqa: F401
 
-# -- the command line ----------------------------------------------------------------------------------
+# -- the command line -----------------------------------------------------------------------------
+
 
 def test_an_option_is_never_read_by_its_prefix(here, capsys):  # noqa: F811
     rc, err = cli(["export-mjcf", "--robot", "industrial", "--out", "a.xml"], capsys)
@@ -24,37 +25,79 @@ def test_an_option_is_never_read_by_its_prefix(here, capsys):  # noqa: F811
     assert not (here / "r").exists()
 
 
-@pytest.mark.parametrize("args, words", [
-    (["sweep", "--payload", "-1:0", "--samples", "2", "--out", "s"], ["--payload -1:0", ">= 0"]),
-    (["export-mjcf", "--home", "-0.1,0,nan", "--out", "s"], ["--home", "not finite"]),
-    (["export-mjcf", "--home", "nan,0,0.7", "--out", "s"], ["--home", "not finite"]),
-    (["simulate", "--controller", "ctc", "--h", "-inf", "--out", "s"], ["h=-inf"]),
-    (["simulate", "--controller", "ctc", "--disturbance-scale", "-1", "--out", "s"], ["disturbance", ">= 0"]),
-], ids=["negative range", "negative point", "NaN point", "-inf", "negative disturbance amplitude"])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (
+            ["sweep", "--payload", "-1:0", "--samples", "2", "--out", "s"],
+            ["--payload -1:0", ">= 0"],
+        ),
+        (["export-mjcf", "--home", "-0.1,0,nan", "--out", "s"], ["--home", "not finite"]),
+        (["export-mjcf", "--home", "nan,0,0.7", "--out", "s"], ["--home", "not finite"]),
+        (["simulate", "--controller", "ctc", "--h", "-inf", "--out", "s"], ["h=-inf"]),
+        (
+            ["simulate", "--controller", "ctc", "--disturbance-scale", "-1", "--out", "s"],
+            ["disturbance", ">= 0"],
+        ),
+    ],
+    ids=[
+        "negative range",
+        "negative point",
+        "NaN point",
+        "-inf",
+        "negative disturbance amplitude",
+    ],
+)
 def test_a_value_starting_with_a_minus_sign_is_a_value(here, capsys, args, words):  # noqa: F811
     assert_one_line_error(*cli(args, capsys), *words)
     assert not (here / "s").exists()
 
 
-@pytest.mark.parametrize("args", [
-    ["simulate", "--controller", "ctc", "--mode", "sampled", "--control-rate", "0"],
-    ["simulate", "--controller", "ctc", "--control-rate", "50"],
-    ["compare", "--control-rate", "0"],
-    ["sweep", "--control-rate", "50", "--samples", "2"],
-], ids=["zero rate", "rate without sampled mode", "zero rate, continuous", "sweep rate, continuous"])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["simulate", "--controller", "ctc", "--mode", "sampled", "--control-rate", "0"],
+        ["simulate", "--controller", "ctc", "--control-rate", "50"],
+        ["compare", "--control-rate", "0"],
+        ["sweep", "--control-rate", "50", "--samples", "2"],
+    ],
+    ids=[
+        "zero rate",
+        "rate without sampled mode",
+        "zero rate, continuous",
+        "sweep rate, continuous",
+    ],
+)
 def test_a_control_rate_is_a_value_of_the_sampled_mode(here, capsys, args):  # noqa: F811
     assert_one_line_error(*cli([*args, "--out", "r"], capsys), "control")
     assert not (here / "r").exists()
 
 
-# -- files read back -----------------------------------------------------------------------------------
+# -- files read back ------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """A simulate folder and a compare folder of 0.05 s runs."""
     base = tmp_path_factory.mktemp("runs")
-    assert main(["simulate", "--controller", "ctc", "--duration", "0.05", "--out", str(base / "sim")]) == 0
-    assert main(["compare", "--duration", "0.05", "--controllers", "ctc,pd", "--out", str(base / "cmp")]) == 0
+    assert (
+        main(["simulate", "--controller", "ctc", "--duration", "0.05", "--out", str(base / "sim")])
+        == 0
+    )
+    assert (
+        main(
+            [
+                "compare",
+                "--duration",
+                "0.05",
+                "--controllers",
+                "ctc,pd",
+                "--out",
+                str(base / "cmp"),
+            ]
+        )
+        == 0
+    )
     return base
 
 
@@ -139,8 +182,11 @@ def test_a_plan_folder_read_back_is_validated(plan_folder, tmp_path, case):
         lines = (folder / "trajectory.csv").read_text().splitlines(keepends=True)
         (folder / "trajectory.csv").write_text("".join(lines[: len(lines) // 2]))
     else:
-        key, value = {"method a list": ("method", ["optimal"]), "cycle time text": ("cycle_time_s", "fast"),
-                      "params text": ("params", "paper")}[case]
+        key, value = {
+            "method a list": ("method", ["optimal"]),
+            "cycle time text": ("cycle_time_s", "fast"),
+            "params text": ("params", "paper"),
+        }[case]
         _edit_json(folder / "plan.json", lambda r: r.update({key: value}))
     with pytest.raises(InvalidInput, match="cut short" if case == "cut" else "plan.json"):
         find_runs(folder)
@@ -149,11 +195,14 @@ def test_a_plan_folder_read_back_is_validated(plan_folder, tmp_path, case):
             write_report(folder, animation=False)
 
 
-# -- export-mjcf ---------------------------------------------------------------------------------------
+# -- export-mjcf ----------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("param", ["m1=1e-300", "m2=1e-20", "I2=1e-300", "mP=1e-300"])
 def test_an_export_mujoco_refuses_is_refused(here, capsys, param):  # noqa: F811
-    assert_one_line_error(*cli(["export-mjcf", "--robot-param", param, "--out", "a.xml"], capsys), "MuJoCo")
+    assert_one_line_error(
+        *cli(["export-mjcf", "--robot-param", param, "--out", "a.xml"], capsys), "MuJoCo"
+    )
     assert not (here / "a.xml").exists()
 
 
@@ -183,11 +232,12 @@ def test_without_mujoco_the_masses_are_checked(here, monkeypatch):  # noqa: F811
     assert not (here / "a.xml").exists()
 
 
-# -- plan ----------------------------------------------------------------------------------------------
+# -- plan -----------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("limit", ["1e6", "1e9", "4000"])
 @pytest.mark.parametrize("method", ["optimal", "polynomial"])
-def test_a_torque_limit_no_motor_reaches_is_refused_up_front(here, capsys, monkeypatch, limit, method):  # noqa: F811
+def test_a_torque_limit_too_high_is_refused(here, capsys, monkeypatch, limit, method):  # noqa
     from deltactl.planning import planner
 
     monkeypatch.setattr(planner, "optimal_leg", lambda *a, **k: pytest.fail("the plan started"))
@@ -196,7 +246,8 @@ def test_a_torque_limit_no_motor_reaches_is_refused_up_front(here, capsys, monke
     assert not (here / "p").exists()
 
 
-# -- the API -------------------------------------------------------------------------------------------
+# -- the API --------------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def robot():
@@ -208,13 +259,25 @@ def robot():
 THETA = np.array([0.3, 0.2, 0.25])
 
 
-@pytest.mark.parametrize("method, args", [
-    ("mass_matrix", (THETA,)), ("gravity", (THETA,)), ("fk", (THETA,)), ("jacobian", (THETA,)),
-    ("singularity_measures", (THETA,)), ("coriolis", (THETA, THETA)), ("damping", (THETA, THETA)),
-    ("forward_dynamics", (THETA, THETA, THETA)), ("inverse_dynamics", (THETA, THETA, THETA)),
-    ("energy", (THETA, THETA)), ("full_coordinates", (THETA,)), ("linearize", (THETA, THETA, THETA)),
-    ("ik", (np.array([0.0, 0.0, 0.7]),)), ("equilibrium_torque", (np.array([0.0, 0.0, 0.7]),)),
-])
+@pytest.mark.parametrize(
+    "method, args",
+    [
+        ("mass_matrix", (THETA,)),
+        ("gravity", (THETA,)),
+        ("fk", (THETA,)),
+        ("jacobian", (THETA,)),
+        ("singularity_measures", (THETA,)),
+        ("coriolis", (THETA, THETA)),
+        ("damping", (THETA, THETA)),
+        ("forward_dynamics", (THETA, THETA, THETA)),
+        ("inverse_dynamics", (THETA, THETA, THETA)),
+        ("energy", (THETA, THETA)),
+        ("full_coordinates", (THETA,)),
+        ("linearize", (THETA, THETA, THETA)),
+        ("ik", (np.array([0.0, 0.0, 0.7]),)),
+        ("equilibrium_torque", (np.array([0.0, 0.0, 0.7]),)),
+    ],
+)
 @pytest.mark.parametrize("which", [0, -1])
 def test_a_complex_argument_is_refused_naming_it(robot, method, args, which):
     import warnings
@@ -227,8 +290,10 @@ def test_a_complex_argument_is_refused_naming_it(robot, method, args, which):
             getattr(robot, method)(*args)
 
 
-@pytest.mark.parametrize("vector, field", [(["a"] * 16, "L1"), ([0.3j] * 16, "L1"),
-                                           ([*[1.0] * 5, None, *[1.0] * 10], None)])
+@pytest.mark.parametrize(
+    "vector, field",
+    [(["a"] * 16, "L1"), ([0.3j] * 16, "L1"), ([*[1.0] * 5, None, *[1.0] * 10], None)],
+)
 def test_params_from_vector_names_the_field(vector, field):
     from deltactl.contract import PARAM_NAMES
     from deltactl.model.params import Params
@@ -238,8 +303,16 @@ def test_params_from_vector_names_the_field(vector, field):
         Params.from_vector(vector)
 
 
-@pytest.mark.parametrize("trajectory", [lambda t: 5, lambda t: (1, 2), lambda t: "abc",
-                                        lambda t: [np.zeros(3) * 1j] * 3, lambda t: None])
+@pytest.mark.parametrize(
+    "trajectory",
+    [
+        lambda t: 5,
+        lambda t: (1, 2),
+        lambda t: "abc",
+        lambda t: [np.zeros(3) * 1j] * 3,
+        lambda t: None,
+    ],
+)
 def test_a_trajectory_function_returning_nonsense_is_refused(trajectory):
     from deltactl.simulation.runner import simulate
 
@@ -272,8 +345,13 @@ def test_warnings_are_shown_after_a_success_never_before_a_refusal(here, outcome
     from tests import ROOT
 
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.run([sys.executable, "-c", _WARN_THEN, outcome], capture_output=True, text=True, env=env,
-                       timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-c", _WARN_THEN, outcome],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     if outcome == "refuse":
         assert p.returncode == 2 and p.stderr.strip() == "deltactl: error: refused", p.stderr
     else:
