@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from deltactl.cli import main
-from tests.unit.test_identification_cli import cli, one_line_error, synthetic, write_log  # noqa: I001
-from tests.unit.test_identification_cli import trajectory  # noqa: F401 - the fixture
+from tests.unit import test_identification_cli as idcli
+from tests.unit.test_identification_cli import cli, one_line_error, synthetic, write_log
+
+trajectory = idcli.trajectory  # the fixture: a designed excitation of the paper's robot
 
 
 def _logs(tmp_path, traj):
