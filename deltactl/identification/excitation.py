@@ -343,9 +343,10 @@ def design_excitation(robot, period=5.0, harmonics=5, speed_limit=None, torque_l
         raise InvalidInput("the excitation design violated its limits between grid points; "
                            "use fewer --harmonics or a longer --period")
     if not cond <= MAX_CONDITION:
-        raise InvalidInput(f"a {period:g} s period cannot excite the base parameters within the "
-                           f"limits (condition number {cond:.3g} > {MAX_CONDITION:g}); give a "
-                           "longer --period")
+        raise InvalidInput(f"this design does not excite the base parameters within the limits "
+                           f"(condition number {cond:.3g} > {MAX_CONDITION:g}); too short a period "
+                           "moves too little, too long a one too slowly: try one nearer the "
+                           "default 5 s, or more --max-iter")
     randoms = np.array([_dense(FourierTrajectory.from_vector(robot, period, harmonics, z))[-1] for z in starts])
     return Excitation(traj, cond, randoms, nit, message, np.max(np.abs(dth), axis=0),
                       np.max(np.abs(u), axis=0), smin, speed, torque)

@@ -111,18 +111,9 @@ def test_excite_refuses_an_unwritable_folder_before_the_optimisation(
 
 def test_a_period_that_cannot_excite_the_parameters_is_refused(tmp_path, capsys):
     # 0.1 s passes the harmonic check (20 Hz at most); the speed limit keeps it too small to excite
-    code, err = excite(
-        capsys,
-        "--out",
-        tmp_path / "e.csv",
-        "--period",
-        "0.1",
-        "--harmonics",
-        "2",
-        "--max-iter",
-        "3",
-    )
-    one_line_error(code, err, "cannot excite", "condition number")
+    args = ("--period", "0.1", "--harmonics", "2", "--max-iter", "3")
+    code, err = excite(capsys, "--out", tmp_path / "e.csv", *args)
+    one_line_error(code, err, "does not excite", "condition number", "nearer the default 5 s")
     assert not (tmp_path / "e.csv").exists()
 
 
