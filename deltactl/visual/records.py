@@ -116,7 +116,7 @@ def plan_record(record, path):
     for key, what in _PLAN_FIELDS.items():
         if not _is(record.get(key), what):
             raise InvalidInput(f"{path}: {key} is {record[key]!r:.40}, not {what}; {again}")
-    if not isinstance(record.get("params"), dict):
+    if not isinstance(record.get("params", {}), dict):  # absent: refused where it is needed
         raise InvalidInput(f"{path}: params is not a table of the robot's parameters; {again}")
     return record
 
