@@ -14,10 +14,13 @@ else that escapes is a bug and keeps its traceback.  The command line turns a
   limits, or a plan failed its verification.
 - :class:`ResultsExist` (an ``InvalidInput``): the output folder holds results and
   overwriting was not asked for.
+- :class:`FolderBusy` (an ``InvalidInput``): another process is writing the same output.
+- :class:`Terminated` (a ``KeyboardInterrupt``): the process received SIGTERM or SIGHUP;
+  it unwinds like Ctrl-C, so staged output is removed on the way out.
 """
 
 __all__ = ["DeltactlError", "InvalidInput", "InvalidType", "GeneratedCodeError", "SimulationDiverged",
-           "ResultsExist", "SchedulerError", "PlanningError"]
+           "ResultsExist", "SchedulerError", "PlanningError", "FolderBusy", "Terminated"]
 
 
 class DeltactlError(Exception):
@@ -38,6 +41,18 @@ class GeneratedCodeError(DeltactlError, RuntimeError):
 
 class ResultsExist(InvalidInput):
     """The output folder already holds results and overwriting was not asked for."""
+
+
+class FolderBusy(InvalidInput):
+    """Another process holds the one-writer lock of the output (the message names its pid and command)."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread so that cleanup runs; ``signum`` is the signal."""
+
+    def __init__(self, signum):
+        super().__init__(f"signal {signum}")
+        self.signum = signum
 
 
 class PlanningError(DeltactlError, RuntimeError):

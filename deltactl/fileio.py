@@ -3,23 +3,29 @@
 - :func:`atomic_write`: a file through a temporary name, fsync and a rename.
 - :func:`append_lines`: whole lines in one write, then fsync (resumable logs).
 - :func:`check_writable`: refuse, before any work, a destination that cannot be written.
+- :func:`replaceable_file`: ``--force`` replaces only a file of the same command.
 - :class:`Layout` and :func:`foreign_entries`: the names a results folder of each kind
   holds, so that ``--force`` replaces only what deltactl wrote.
+- :func:`writer_lock`: one writer per output folder or file, across processes.
 - :class:`StagedFolder`: build a folder beside its destination; :meth:`StagedFolder.commit`
   swaps it in whole (an atomic exchange where the kernel offers one).
 """
 
+import contextlib
 import ctypes
 import ctypes.util
+import fcntl
 import os
 import shutil
 import tempfile
+import threading
 from pathlib import Path
 
-from deltactl.errors import InvalidInput
+from deltactl.errors import FolderBusy, InvalidInput
 
 __all__ = ["atomic_write", "append_lines", "check_writable", "Layout", "foreign_entries", "StagedFolder",
-           "file_mode", "dir_mode"]
+           "file_mode", "dir_mode", "writer_lock", "lock_file", "is_lock_file", "replaceable_file", "results_of",
+           "RESULT_MARKERS"]
 
 
 def _umask():
@@ -86,6 +92,36 @@ def check_writable(dest, what="results"):
     return dest
 
 
+def replaceable_file(path, force, written_by, command):
+    """Check that the file ``path`` may be written: absent, or ``force`` and written by ``command``.
+
+    ``written_by(first_line)`` says whether a file's first line (str, at most 4 kB) is one
+    ``command`` writes.  A link is followed (its target is written; the link stays).
+    Returns the path to write.
+
+    Raises
+    ------
+    InvalidInput
+        For an existing file without ``force``, or one ``command`` did not write.
+    """
+    path = Path(os.path.abspath(path))
+    if path.is_symlink() and path.exists():
+        path = Path(os.path.realpath(path))
+    if not (path.exists() or path.is_symlink()):
+        return path
+    if not force:
+        raise InvalidInput(f"{path} exists; pass --force to replace it")
+    try:
+        with open(path, "rb") as f:
+            first = f.read(4096).decode("utf-8", "replace").split("\n")[0].strip("\r\ufeff")
+    except OSError:
+        first = None
+    if first is None or not written_by(first):
+        raise InvalidInput(f"{path} is not a file of `{command}`; --force replaces only those: move it or "
+                           "choose another --out")
+    return path
+
+
 class Layout:
     """The entries a results folder of one kind may hold: files by name, sub-folders by layout.
 
@@ -98,12 +134,16 @@ class Layout:
         for any sub-folder (that holds results of its layout).
     marker : str, optional
         A file whose presence says the folder holds results of this kind.
+    command : str, optional
+        The command that writes it (``"compare"``): a folder of another command's results
+        (:func:`results_of`) is refused by name.
     """
 
-    def __init__(self, files, folders=None, marker=None):
+    def __init__(self, files, folders=None, marker=None, command=None):
         self.files = frozenset(files)
         self.folders = dict(folders or {})
         self.marker = marker
+        self.command = command
 
     def holds_results(self, folder):
         """Whether ``folder`` holds any entry of this layout."""
@@ -121,12 +161,31 @@ class Layout:
         return self.folders.get(name, self.folders.get("*"))
 
 
+#: The file that marks each command's results folder (a compare folder: also a run in a sub-folder).
+RESULT_MARKERS = {"comparison.json": "compare", "plan.json": "plan", "sweep.json": "sweep",
+                  "identified.json": "identify", "metrics.json": "simulate"}
+
+
+def results_of(folder):
+    """The command whose results ``folder`` holds (``"simulate"``, ``"compare"``, ...), or None."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return None
+    for marker, command in RESULT_MARKERS.items():
+        if (folder / marker).is_file():
+            return command
+    runs = any((c / "metrics.json").is_file() for c in folder.iterdir() if c.is_dir() and not c.is_symlink())
+    return "compare" if runs else None
+
+
 def foreign_entries(folder, layout):
     """Paths under ``folder`` that ``layout`` does not name (or name as another kind), first ones first."""
     folder = Path(folder)
     out = []
     for entry in sorted(folder.iterdir()):
         name = entry.name
+        if is_lock_file(entry) and entry.is_file() and not entry.is_symlink():
+            continue  # another writer's lock on an entry here (deltactl animate DIR/ctc)
         if name in layout.files and entry.is_file() and not entry.is_symlink():
             continue
         sub = layout.folder_layout(name)
@@ -156,8 +215,9 @@ def _exchange(a, b):
 class StagedFolder:
     """A folder built under a hidden name beside ``dest`` and swapped in whole by :meth:`commit`.
 
-    Use as a context manager: on leaving without a commit (an error, Ctrl-C) the staged
-    folder is removed and ``dest`` is untouched.
+    Use as a context manager: on leaving without a commit (an error, Ctrl-C, SIGTERM in the
+    command line) the staged folder is removed and ``dest`` is untouched.  A ``dest`` that
+    is a link to a folder is followed: the results replace the target's, the link stays.
 
     Parameters
     ----------
@@ -170,12 +230,17 @@ class StagedFolder:
 
     def __init__(self, dest, layout):
         self.dest = Path(os.path.normpath(os.path.abspath(dest)))
+        if self.dest.is_symlink() and self.dest.is_dir():
+            self.dest = Path(os.path.realpath(self.dest))  # write into the link's target, keep the link
         self.layout = layout
         self.path = None
 
     def check(self, force):
         """Refuse an existing ``dest`` with results (unless ``force``) or with foreign entries."""
         check_writable(self.dest)
+        other = results_of(self.dest) if self.layout.command else None
+        if other not in (None, self.layout.command):
+            raise InvalidInput(f"{self.dest} holds the results of `deltactl {other}`; choose another --out")
         if self.layout.holds_results(self.dest):
             if not force:
                 from deltactl.errors import ResultsExist
@@ -197,7 +262,10 @@ class StagedFolder:
         base = self.dest.parent
         while not base.exists():
             base = base.parent
-        self.path = Path(tempfile.mkdtemp(prefix=f".{self.dest.name}.partial-", dir=base))
+        try:
+            self.path = Path(tempfile.mkdtemp(prefix=f".{self.dest.name}.partial-", dir=base))
+        except OSError as exc:  # named by the destination, not by the staged folder's name
+            raise InvalidInput(f"cannot write results to {self.dest}: {exc.strerror or exc}") from None
         self.path.chmod(dir_mode())  # mkdtemp makes it private; results are ordinary folders
         return self
 
@@ -221,3 +289,109 @@ class StagedFolder:
             os.replace(self.path, self.dest)
             shutil.rmtree(old)
         return self.dest
+
+
+# -- one writer per output -------------------------------------------------------------------------
+
+_HELD = {}  # lock file -> [fd, depth]: a process re-entering its own lock (compare --report) passes
+_HELD_GUARD = threading.Lock()
+
+
+def lock_file(dest):
+    """The lock file of the output ``dest``: ``.NAME.lock`` beside it (a link is followed).
+
+    Under a missing folder it is the lock of the first missing one, which covers ``dest``.
+    """
+    dest = Path(os.path.normpath(os.path.abspath(dest)))
+    if os.path.islink(dest) and os.path.exists(dest):
+        dest = Path(os.path.realpath(dest))
+    while not dest.parent.exists() and dest.parent != dest:
+        dest = dest.parent
+    return dest.parent / f".{dest.name}.lock"
+
+
+def _owner(fd):
+    """``(pid, command)`` recorded in an open lock file (``(None, None)`` if unreadable)."""
+    try:
+        text = os.pread(fd, 4096, 0).decode("utf-8", "replace").split("\n")
+        return int(text[0]), text[1] or "deltactl"
+    except (OSError, ValueError, IndexError):
+        return None, None
+
+
+def _open_locked(path, dest):
+    """Open ``path`` and take its exclusive flock; the open fd, or FolderBusy naming the owner."""
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            pid, command = _owner(fd)
+            os.close(fd)
+            who = f"`{command}` (pid {pid})" if pid else "another deltactl process"
+            raise FolderBusy(f"{dest} is being written by {who}; wait for it to finish or choose "
+                             "another --out") from None
+        try:
+            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:  # else its owner removed it as we opened it: lock the new one
+            return fd
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def writer_lock(dest, command=None):
+    """Hold the one-writer lock of the output ``dest`` (a folder or a file) while inside.
+
+    The lock is ``fcntl.flock`` on :func:`lock_file`, which records the owner's pid and
+    command: a second writer is refused in one line naming them, and the kernel releases
+    the lock of an owner that dies, so a lock file left by a killed process (its pid gone)
+    is taken over.  The lock file is removed on release.  Re-entrant within a process.
+    A destination that cannot be written is not locked (the command refuses it).
+
+    Raises
+    ------
+    FolderBusy
+        If another process holds the lock.
+    """
+    path = lock_file(dest)
+    with _HELD_GUARD:
+        held = _HELD.get(path)
+        if held is not None:
+            held[1] += 1
+    if held is not None:
+        try:
+            yield path
+        finally:
+            with _HELD_GUARD:
+                held[1] -= 1
+        return
+    if os.path.islink(dest) and not os.path.exists(dest) or not path.parent.is_dir():
+        yield None  # a dangling link, a file on the path: refused by the command
+        return
+    try:
+        fd = _open_locked(path, Path(dest))
+    except OSError:
+        fd = None
+    if fd is None:
+        yield None  # not writable: the command's own check says so in one line
+        return
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n{command or 'deltactl'}\n".encode())
+        with _HELD_GUARD:
+            _HELD[path] = [fd, 1]
+        yield path
+    finally:
+        with _HELD_GUARD:
+            _HELD.pop(path, None)
+        with contextlib.suppress(OSError):
+            os.unlink(path)  # still holding it: a waiting writer re-checks the inode
+        os.close(fd)
+
+
+def is_lock_file(entry):
+    """Whether ``entry`` is a writer lock (``.NAME.lock``), which layouts tolerate."""
+    name = Path(entry).name
+    return name.startswith(".") and name.endswith(".lock") and len(name) > 6

@@ -2,12 +2,18 @@
 
 Errors the user can act on (:class:`deltactl.errors.DeltactlError`, a usage error, or an
 ``OSError`` on a path the user gave) print one line on stderr and exit with code 2;
-anything else is a bug and keeps its traceback (exit code 1).  Ctrl-C exits with 130.
+anything else is a bug and keeps its traceback (exit code 1).  Ctrl-C exits with 130, SIGTERM
+with 143 and SIGHUP with 129, after removing what the command staged.  An output another
+process is writing is refused (:data:`WRITES`, :func:`deltactl.fileio.writer_lock`).
 A closed stdout (``deltactl compare | head``) does not stop the work.
 """
 
+import contextlib
 import os
+import re
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from deltactl._version import __version__
@@ -65,13 +71,54 @@ def _dispatch(args, stdout, stderr):
     raise AssertionError(args.command)
 
 
+#: What each command writes (the argument naming it): the one-writer lock is held on it while the
+#: command runs.  ``animate`` and ``report`` write into DIR (``animate --out`` elsewhere too).
+WRITES = {"simulate": ("out",), "compare": ("out",), "sweep": ("out",), "plan": ("out",),
+          "identify": ("out",), "excite": ("out",), "export-mjcf": ("out",), "animate": ("dir", "out"),
+          "report": ("dir",)}
+
+
+def _locked_dispatch(args, stdout, stderr):
+    """:func:`_dispatch` holding the writer lock of every output of the command."""
+    from deltactl.fileio import writer_lock
+
+    where = getattr(args, "dir", None) or getattr(args, "out", None)
+    command = f"deltactl {args.command}" + ("" if where is None else
+                                            f" {where}" if getattr(args, "dir", None) else f" --out {where}")
+    with contextlib.ExitStack() as stack:
+        for key in WRITES[args.command]:
+            if getattr(args, key, None):
+                stack.enter_context(writer_lock(getattr(args, key), command))
+        return _dispatch(args, stdout, stderr)
+
+
+@contextlib.contextmanager
+def _signals_unwind():
+    """SIGTERM and SIGHUP raise :class:`~deltactl.errors.Terminated` in the main thread while inside,
+    so that staged folders and temporary files are removed as on Ctrl-C."""
+    from deltactl.errors import Terminated
+
+    def handler(signum, frame):
+        raise Terminated(signum)
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
 def _user_paths(args):
     """Paths the user named on the command line (an OSError on one of them is the user's to fix)."""
     out = []
     for key in ("out", "trajectory", "log", "validate", "dir"):
         v = getattr(args, key, None)
         if v:
-            out.append(os.path.abspath(v))
+            out += {os.path.abspath(v), os.path.realpath(v)}
     return out
 
 
@@ -93,8 +140,9 @@ def main(argv=None, stdout=None, stderr=None):
     stdout, stderr = stdout or sys.stdout, stderr or sys.stderr
     args = None
     try:
-        args = _parser().parse_args(argv)
-        return _dispatch(args, stdout, stderr)
+        with _signals_unwind():
+            args = _parser().parse_args(argv)
+            return _locked_dispatch(args, stdout, stderr)
     except UsageError as exc:
         print(f"deltactl: error: {exc}", file=stderr)
         return 2
@@ -104,10 +152,24 @@ def main(argv=None, stdout=None, stderr=None):
     except OSError as exc:
         if isinstance(exc, BrokenPipeError) or args is None or not _on_user_path(exc, args):
             raise
-        print(f"deltactl: error: {exc.filename}: {exc.strerror or exc}", file=stderr)
+        print(f"deltactl: error: {public_name(exc.filename)}: {exc.strerror or exc}", file=stderr)
         return 2
-    except KeyboardInterrupt:
-        return 130
+    except KeyboardInterrupt as exc:
+        return 128 + getattr(exc, "signum", signal.SIGINT)
+
+
+_STAGED = re.compile(r"^\.(.+?)\.(?:partial|old)-[^/]*$|^\.(.+?)\.[^./]+\.partial(?:\.\w+)?$")
+
+
+def public_name(path):
+    """``path`` as the user knows it: a staged copy (``.NAME.partial-x1/f``) or a temporary file
+    (``.f.x1.partial``) named by the final path (``NAME/f``, ``f``)."""
+    parts = Path(os.fsdecode(path)).parts
+    out = []
+    for part in parts:
+        m = _STAGED.match(part)
+        out.append(next(g for g in m.groups() if g) if m else part)
+    return str(Path(*out)) if out else str(path)
 
 
 def console_main():

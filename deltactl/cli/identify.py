@@ -23,6 +23,11 @@ __all__ = ["COMMANDS", "add_parsers", "run"]
 COMMANDS = ("excite", "identify")
 
 
+#: Files that mark a results folder: an excitation is not written among them.
+RESULT_MARKERS = ("metrics.json", "comparison.json", "plan.json", "sweep.json", "identified.json")
+_RESULT_FILES = ("trajectory.csv", "samples.csv", "figure.png")
+
+
 def _robot_options(p, what):
     from deltactl.simulation.presets import PRESETS
 
@@ -78,13 +83,19 @@ def _excite(args, stdout):
     from deltactl.errors import InvalidInput
     from deltactl.identification.excitation import design_excitation, write_csv
 
+    from deltactl.fileio import replaceable_file
+    from deltactl.identification.excitation import CSV_COLUMNS
+
     out = Path(args.out)
     if out.is_dir():
         raise InvalidInput(f"--out {out} is a folder; give a file name such as traj.csv")
-    if out.exists() and not args.force:
-        raise InvalidInput(f"{out} exists; pass --force to replace it")
     if not out.parent.is_dir():
         raise InvalidInput(f"cannot write {out}: the folder {out.parent} does not exist")
+    held = [m for m in RESULT_MARKERS if (out.parent / m).is_file()]
+    if held and (out.exists() or out.name in _RESULT_FILES):
+        raise InvalidInput(f"{out.parent} is a results folder (it holds {held[0]}); write the excitation "
+                           "elsewhere")
+    out = replaceable_file(out, args.force, lambda line: line == ",".join(CSV_COLUMNS), "deltactl excite")
     e = design_excitation(_robot(args), period=args.period, harmonics=args.harmonics, speed_limit=args.speed_limit,
                           torque_limit=args.torque_limit, seed=args.seed, max_iter=args.max_iter)
     write_csv(out, e)

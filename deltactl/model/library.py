@@ -106,8 +106,7 @@ def _library_ok(lib):
 def build_shared_library(c_file, out_dir=None):
     """Compile ``c_file`` with :data:`CFLAGS` into the cache (unless a verified build exists); return its path.
 
-    The build and its digest go to temporary names and are renamed when complete, so
-    a concurrent or interrupted build never leaves a half-written library in use.
+    Built under temporary names, renamed when complete (removed on failure): never half a library.
     """
     c_file = Path(c_file)
     origin = None
@@ -124,6 +123,7 @@ def build_shared_library(c_file, out_dir=None):
         os.close(fd)
     except OSError as exc:
         raise _cache_error(out_dir, origin, exc) from None
+    dtmp = None  # the digest's temporary file, once made
     try:
         proc = subprocess.run([cc, *CFLAGS, str(c_file), "-o", tmp, "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
@@ -139,9 +139,9 @@ def build_shared_library(c_file, out_dir=None):
         os.replace(dtmp, lib.with_name(lib.name + ".sha256"))
     except OSError as exc:
         raise _cache_error(out_dir, origin, exc) from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    finally:  # an error, Ctrl-C or SIGTERM (deltactl.cli) leaves no temporary file in the cache
+        for name in filter(os.path.exists, filter(None, (tmp, dtmp))):
+            os.unlink(name)
     return lib
 
 

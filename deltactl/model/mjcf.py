@@ -323,7 +323,10 @@ def _check_destination(path, force):
         raise InvalidInput(f"--out {path}: the folder {path.parent} is not writable")
     if (path.exists() or path.is_symlink()) and not force:
         raise InvalidInput(f"--out {path} already exists; pass --force to replace it")
-    return path
+    from deltactl.fileio import replaceable_file
+
+    return replaceable_file(path, force, lambda line: line.startswith("<!-- deltactl ") and
+                            " export-mjcf: " in line, "deltactl export-mjcf")
 
 
 def export_mjcf(path, params=None, *, home=HOME, force=False):

@@ -25,7 +25,7 @@ PLAN_CSV_COLUMNS = ("t", "x", "y", "z", "theta1", "theta2", "theta3", "dtheta1",
 
 PLAN_FILES = ("plan.json", "trajectory.csv", "figure.png")
 #: A ``plan`` results folder.
-PLAN_LAYOUT = Layout(PLAN_FILES + VISUAL_FILES, marker="plan.json")
+PLAN_LAYOUT = Layout(PLAN_FILES + VISUAL_FILES, marker="plan.json", command="plan")
 
 
 def plan_samples(plan):

@@ -7,10 +7,11 @@ from pathlib import Path
 
 from deltactl.control.controllers import make_controller
 from deltactl.errors import InvalidInput, SchedulerError
+from deltactl.fileio import writer_lock
 from deltactl.sweep import execution, store
 from deltactl.sweep.draws import REAL_RANGES, batches, horizon_for
 from deltactl.sweep.options import parse_controllers, parse_range, parse_scheduler, seconds
-from deltactl.sweep.summary import summarize, write_summary
+from deltactl.sweep.summary import mark_running, summarize, write_summary
 from deltactl.validation import choice, integer, positive
 
 __all__ = ["run_sweep", "DEFAULT_BATCH_SIZE"]
@@ -101,6 +102,7 @@ def _run(out, opt, config, record, progress):
         done = store.prepare(out, record, write=True)
         if not run:
             return done, new, run_s
+        mark_running(out, done, record)  # the old summary describes fewer rows than will be there
         results = _results(stack, opt, config, client, done)
         bar = _progress(stack, opt, done, run, progress)
         t_run = time.perf_counter()
@@ -185,6 +187,8 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
     ------
     InvalidInput
         One line, for invalid options, or a folder that is not this sweep's.
+    FolderBusy
+        If another process is running a sweep (or any deltactl command) into ``out``.
     SchedulerError
         One line, for a scheduler that cannot be reached, does not answer, has
         no workers in time, or loses them; and for a batch that fails on the
@@ -197,14 +201,15 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
                    control_rate)
     config, record = _record(opt)
     out = Path(out)
-    done, new, run_s = _run(out, opt, config, record, progress)
-    complete = len(done) == opt["samples"]
-    csv_path = out / "samples.csv"
-    if complete:
-        store.sort_rows(csv_path)
-    table = store.read_samples(csv_path)
-    summary = summarize(table, opt["controllers"])
-    write_summary(out, summary, table, record, complete)
+    with writer_lock(out, f"deltactl sweep --out {out}"):  # one sweep at a time appends to a folder
+        done, new, run_s = _run(out, opt, config, record, progress)
+        complete = len(done) == opt["samples"]
+        csv_path = out / "samples.csv"
+        if complete:
+            store.sort_rows(csv_path)
+        table = store.read_samples(csv_path)
+        summary = summarize(table, opt["controllers"])
+        write_summary(out, summary, table, record, complete)
     summary.update(out=str(out), samples=opt["samples"], done=len(done), new=new, complete=complete,
                    elapsed_s=time.perf_counter() - t0, run_s=run_s,
                    files=[str(out / f) for f in store.SWEEP_FILES])

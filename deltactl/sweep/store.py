@@ -16,7 +16,7 @@ import numpy as np
 
 from deltactl.contract import METRIC_KEYS
 from deltactl.errors import InvalidInput
-from deltactl.fileio import Layout, append_lines, atomic_write, check_writable, foreign_entries
+from deltactl.fileio import Layout, append_lines, atomic_write, check_writable, foreign_entries, results_of
 from deltactl.sweep.draws import DRAW_COLUMNS
 from deltactl.sweep.record import check_resume, read_record
 
@@ -29,7 +29,7 @@ HEADER = ",".join(CSV_COLUMNS)
 #: The files a sweep writes into its folder.
 SWEEP_FILES = ("sweep.json", "samples.csv", "summary.md", "summary.png")
 #: Everything a sweep folder may hold (``report.html`` is written by ``deltactl report``).
-LAYOUT = Layout(SWEEP_FILES + ("report.html",), marker="sweep.json")
+LAYOUT = Layout(SWEEP_FILES + ("report.html",), marker="sweep.json", command="sweep")
 #: Files of ``deltactl simulate`` and ``compare`` (a sub-folder holding ``metrics.json`` is one too).
 RUN_FILES = ("metrics.json", "trajectory.csv", "figure.png", "comparison.json", "comparison.md",
              "comparison.png")
@@ -56,6 +56,8 @@ def check_folder(out):
         return
     if (out / "plan.json").is_file():
         raise InvalidInput(f"{out} holds the results of `deltactl plan`, not a sweep; choose another --out")
+    if results_of(out) == "identify":
+        raise InvalidInput(f"{out} holds the results of `deltactl identify`, not a sweep; choose another --out")
     foreign = [e for e in foreign_entries(out, LAYOUT) if not (_PARTIAL.fullmatch(e.name) and e.is_file())]
     for entry in foreign:
         if entry.name in RUN_FILES or (entry.is_dir() and (entry / "metrics.json").exists()):

@@ -11,7 +11,10 @@ import numpy as np
 from deltactl.contract import METRIC_KEYS
 from deltactl.fileio import atomic_write
 
-__all__ = ["summarize", "markdown", "write_summary", "cell", "label"]
+__all__ = ["summarize", "markdown", "write_summary", "mark_running", "cell", "label", "ROWS_LINE"]
+
+#: The line of ``summary.md`` that names the rows it describes (``deltactl report`` checks it).
+ROWS_LINE = "Computed from {} rows of samples.csv"
 
 
 def label(name):
@@ -139,6 +142,8 @@ def markdown(summary, record, complete):
     lines = [f"# Monte-Carlo sweep: {n} samples x {len(names)} controllers", ""]
     if not complete:
         lines += [f"**Partial**: {n} of {record['samples']} samples done; rerun the same command to finish.", ""]
+    runs = sum(e["runs"] for e in summary["controllers"].values())
+    lines += [f"{ROWS_LINE.format(runs)} ({n} samples x {len(names)} controllers).", ""]
     lines += _setup_lines(record) + [
         "", "## Wins on RMS joint error, and divergences", "",
         "| controller | wins (fraction of samples with the smallest rms_joint_error_rad) | diverged runs |",
@@ -165,6 +170,17 @@ def plot_sweep(table, controllers, path):
     from deltactl.sweep.figure import plot_sweep as draw
 
     return draw(table, controllers, path)
+
+
+def mark_running(out, done, record):
+    """Before new rows are appended: ``summary.md`` says the sweep is under way (an interrupted
+    sweep never leaves a summary of fewer rows than ``samples.csv`` holds); ``summary.png`` goes."""
+    out = Path(out)
+    text = (f"# Monte-Carlo sweep: running\n\n**Partial**: the sweep is running or was interrupted with "
+            f"{len(done)} of {record['samples']} samples summarised before it; samples.csv holds the rows "
+            "done. Rerun the same command to finish and summarise them.\n")
+    atomic_write(out / "summary.md", text)
+    (out / "summary.png").unlink(missing_ok=True)
 
 
 def write_summary(out, summary, table, record, complete):

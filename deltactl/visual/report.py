@@ -14,11 +14,9 @@ the file that marks it; the first kind whose marker exists builds the page:
   controller's ``figure.png`` and the side-by-side animation;
 - ``metrics.json`` (``deltactl simulate``): the same for one run;
 - ``sweep.json`` (``deltactl sweep``): its options, ``summary.md`` rendered as HTML
-  (:func:`markdown_html`) and ``summary.png``;
-- ``plan.json`` (``deltactl plan``): its figures of merit as a table, ``figure.png`` and the
-  animation of the planned motion.
-- ``identified.json`` (``deltactl identify``, registered by :mod:`deltactl.identification.output`):
-  ``identified.md`` rendered and ``figure.png``.
+  (:func:`markdown_html`), marked partial if it names other rows than ``samples.csv`` holds;
+- ``plan.json`` (``deltactl plan``): its figures of merit, ``figure.png`` and the animation;
+- ``identified.json`` (``deltactl identify``, registered by :mod:`deltactl.identification.output`).
 
 The animation is ``DIR/animation.gif`` when it exists and is newer than the results
 it shows, otherwise made there first (:func:`deltactl.visual.animation.animate`, 30 frames
@@ -127,10 +125,24 @@ def _sweep(folder, animation):
     summary = folder / "summary.md"
     body = markdown_html(summary.read_text(encoding="utf-8"), shift=2) if summary.is_file() else \
         _missing(summary)
-    sections = [_section("Summary", body),
+    sections = [_section("Summary", _stale_summary(folder) + body),
                 _section("Distributions", _image(folder / "summary.png", "Metrics over the samples")),
                 _section("Options", _kv_table(rec))]
     return "Monte-Carlo sweep", sections
+
+
+def _stale_summary(folder):
+    """A warning if ``summary.md`` names other rows than ``samples.csv`` holds (a grown sweep stopped)."""
+    summary, rows_file = folder / "summary.md", folder / "samples.csv"
+    if not (summary.is_file() and rows_file.is_file()):
+        return ""
+    m = re.search(r"Computed from (\d+) rows of samples\.csv", summary.read_text(encoding="utf-8"))
+    with open(rows_file, "rb") as f:
+        rows = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b"")) - 1
+    said = f"describes {m.group(1)} rows" if m else "does not say which rows it describes"
+    return "" if m and int(m.group(1)) == rows else (
+        f'<p class="missing"><strong>Partial</strong>: summary.md {said}, samples.csv holds {rows}; '
+        "rerun the sweep's command to finish and summarise them.</p>")
 
 
 @kind("plan", "plan.json")

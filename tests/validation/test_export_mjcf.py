@@ -110,13 +110,17 @@ def _refused(tmp_path, *argv, match):
 
 def test_existing_file_needs_force(tmp_path):
     path = tmp_path / "delta.xml"
-    path.write_text("keep")
+    _export(path, [], "--home", "0.1,0,0.7")
+    keep = path.read_text()
     _refused(tmp_path, "--out", path, match="already exists; pass --force")
-    assert path.read_text() == "keep"
     _refused(tmp_path, "--out", path, "--force", "--robot-param", "L2=0.1", match="cannot close its loops")
-    assert path.read_text() == "keep"  # a refused robot leaves the old file alone
+    assert path.read_text() == keep  # a refused robot leaves the old file alone
     _export(path, [], "--force")
-    assert path.read_text().startswith("<!-- deltactl")
+    assert path.read_text().startswith("<!-- deltactl") and path.read_text() != keep
+    other = tmp_path / "other.xml"
+    other.write_text("keep")  # not written by export-mjcf: --force does not replace it
+    _refused(tmp_path, "--out", other, "--force", match="not a file of `deltactl export-mjcf`")
+    assert other.read_text() == "keep"
 
 
 @pytest.mark.parametrize("where, match", [
