@@ -66,7 +66,6 @@ LIB_CFLAGS := -O3 -fPIC -std=c99 -pedantic -Wall -Wextra -Werror -fvisibility=hi
 LIBNAMES := deltactl_model deltactl_model_f32
 PREFIX ?= /usr/local
 DESTDIR ?=
-DEST = $(DESTDIR)$(abspath $(PREFIX))
 LIBS_BUILT := $(foreach n,$(LIBNAMES),build/lib/lib$(n).a build/lib/lib$(n).so.$(VERSION) build/lib/lib$(n).so)
 
 lib: $(LIBS_BUILT)
@@ -91,22 +90,25 @@ build/lib/lib%.so: build/lib/lib%.so.$(VERSION)
 	ln -sf lib$*.so.$(VERSION) build/lib/lib$*.so.$(SOVERSION)
 	ln -sf lib$*.so.$(SOVERSION) $@
 
+# One shell for the whole rule: PREFIX may hold spaces (quoted everywhere), an empty one is refused.
 install: lib
-	install -d $(DEST)/include $(DEST)/lib/pkgconfig $(DEST)/lib/cmake/deltactl_model
-	install -m 644 generated/deltactl_model.h $(DEST)/include/
+	@test -n '$(strip $(PREFIX))' || { echo "make install: PREFIX is empty; give a folder, e.g. PREFIX=/usr/local" >&2; exit 2; }
+	@set -e; p='$(PREFIX)'; case "$$p" in /*) ;; *) p="$$(pwd)/$$p";; esac; d='$(DESTDIR)'"$$p"; \
+	install -d "$$d/include" "$$d/lib/pkgconfig" "$$d/lib/cmake/deltactl_model"; \
+	install -m 644 generated/deltactl_model.h "$$d/include/"; \
 	for n in $(LIBNAMES); do \
-	  install -m 644 build/lib/lib$$n.a $(DEST)/lib/ && \
-	  install -m 755 build/lib/lib$$n.so.$(VERSION) $(DEST)/lib/ && \
-	  ln -sf lib$$n.so.$(VERSION) $(DEST)/lib/lib$$n.so.$(SOVERSION) && \
-	  ln -sf lib$$n.so.$(SOVERSION) $(DEST)/lib/lib$$n.so && \
-	  sed -e 's|@PREFIX@|$(abspath $(PREFIX))|' -e 's|@VERSION@|$(VERSION)|' \
-	    examples/package/$$n.pc.in > $(DEST)/lib/pkgconfig/$$n.pc || exit 1; \
-	done
+	  install -m 644 build/lib/lib$$n.a "$$d/lib/"; \
+	  install -m 755 build/lib/lib$$n.so.$(VERSION) "$$d/lib/"; \
+	  ln -sf lib$$n.so.$(VERSION) "$$d/lib/lib$$n.so.$(SOVERSION)"; \
+	  ln -sf lib$$n.so.$(SOVERSION) "$$d/lib/lib$$n.so"; \
+	  sed -e "s|@PREFIX@|$$p|" -e 's|@VERSION@|$(VERSION)|' \
+	    examples/package/$$n.pc.in > "$$d/lib/pkgconfig/$$n.pc"; \
+	done; \
 	sed -e 's|@VERSION@|$(VERSION)|' -e 's|@SOVERSION@|$(SOVERSION)|' \
-	  examples/package/deltactl_modelConfig.cmake.in > $(DEST)/lib/cmake/deltactl_model/deltactl_modelConfig.cmake
+	  examples/package/deltactl_modelConfig.cmake.in > "$$d/lib/cmake/deltactl_model/deltactl_modelConfig.cmake"; \
 	sed -e 's|@VERSION@|$(VERSION)|' examples/package/deltactl_modelConfigVersion.cmake.in \
-	  > $(DEST)/lib/cmake/deltactl_model/deltactl_modelConfigVersion.cmake
-	@echo "installed deltactl_model $(VERSION) into $(DEST)"
+	  > "$$d/lib/cmake/deltactl_model/deltactl_modelConfigVersion.cmake"; \
+	echo "installed deltactl_model $(VERSION) into $$d"
 
 # Install into build/install, build the C consumers there, and measure: heap calls inside every
 # model call (LD_PRELOAD counter, then valgrind), and the C control loop's time per control step.
