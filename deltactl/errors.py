@@ -44,11 +44,11 @@ class ResultsExist(InvalidInput):
 
 
 class FolderBusy(InvalidInput):
-    """Another process holds the one-writer lock of the output (the message names its pid and command)."""
+    """Another process holds the one-writer lock of the output (the message names its pid)."""
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM or SIGHUP, raised in the main thread so that cleanup runs; ``signum`` is the signal."""
+    """SIGTERM or SIGHUP, raised in the main thread so that cleanup runs (``signum``)."""
 
     def __init__(self, signum):
         super().__init__(f"signal {signum}")

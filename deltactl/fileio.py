@@ -24,8 +24,8 @@ from pathlib import Path
 from deltactl.errors import FolderBusy, InvalidInput
 
 __all__ = ["atomic_write", "append_lines", "check_writable", "Layout", "foreign_entries", "StagedFolder",
-           "file_mode", "dir_mode", "writer_lock", "lock_file", "is_lock_file", "replaceable_file", "results_of",
-           "RESULT_MARKERS"]
+           "file_mode", "dir_mode", "writer_lock", "lock_file", "is_lock_file", "replaceable_file",
+           "results_of", "RESULT_MARKERS"]
 
 
 def _umask():
@@ -93,7 +93,7 @@ def check_writable(dest, what="results"):
 
 
 def replaceable_file(path, force, written_by, command):
-    """Check that the file ``path`` may be written: absent, or ``force`` and written by ``command``.
+    """Check that the file ``path`` may be written: absent, or ``force`` and ``command``'s.
 
     ``written_by(first_line)`` says whether a file's first line (str, at most 4 kB) is one
     ``command`` writes.  A link is followed (its target is written; the link stays).
@@ -117,8 +117,8 @@ def replaceable_file(path, force, written_by, command):
     except OSError:
         first = None
     if first is None or not written_by(first):
-        raise InvalidInput(f"{path} is not a file of `{command}`; --force replaces only those: move it or "
-                           "choose another --out")
+        raise InvalidInput(f"{path} is not a file of `{command}`; --force replaces only those: "
+                           "move it or choose another --out")
     return path
 
 
@@ -161,7 +161,7 @@ class Layout:
         return self.folders.get(name, self.folders.get("*"))
 
 
-#: The file that marks each command's results folder (a compare folder: also a run in a sub-folder).
+#: The file that marks each command's results folder (a compare folder: also runs in sub-folders).
 RESULT_MARKERS = {"comparison.json": "compare", "plan.json": "plan", "sweep.json": "sweep",
                   "identified.json": "identify", "metrics.json": "simulate"}
 
@@ -174,7 +174,8 @@ def results_of(folder):
     for marker, command in RESULT_MARKERS.items():
         if (folder / marker).is_file():
             return command
-    runs = any((c / "metrics.json").is_file() for c in folder.iterdir() if c.is_dir() and not c.is_symlink())
+    subs = (c for c in folder.iterdir() if c.is_dir() and not c.is_symlink())
+    runs = any((c / "metrics.json").is_file() for c in subs)
     return "compare" if runs else None
 
 
@@ -231,7 +232,7 @@ class StagedFolder:
     def __init__(self, dest, layout):
         self.dest = Path(os.path.normpath(os.path.abspath(dest)))
         if self.dest.is_symlink() and self.dest.is_dir():
-            self.dest = Path(os.path.realpath(self.dest))  # write into the link's target, keep the link
+            self.dest = Path(os.path.realpath(self.dest))  # into the link's target; the link stays
         self.layout = layout
         self.path = None
 
@@ -240,7 +241,8 @@ class StagedFolder:
         check_writable(self.dest)
         other = results_of(self.dest) if self.layout.command else None
         if other not in (None, self.layout.command):
-            raise InvalidInput(f"{self.dest} holds the results of `deltactl {other}`; choose another --out")
+            raise InvalidInput(f"{self.dest} holds the results of `deltactl {other}`; "
+                               "choose another --out")
         if self.layout.holds_results(self.dest):
             if not force:
                 from deltactl.errors import ResultsExist
@@ -265,7 +267,8 @@ class StagedFolder:
         try:
             self.path = Path(tempfile.mkdtemp(prefix=f".{self.dest.name}.partial-", dir=base))
         except OSError as exc:  # named by the destination, not by the staged folder's name
-            raise InvalidInput(f"cannot write results to {self.dest}: {exc.strerror or exc}") from None
+            msg = f"cannot write results to {self.dest}: {exc.strerror or exc}"
+            raise InvalidInput(msg) from None
         self.path.chmod(dir_mode())  # mkdtemp makes it private; results are ordinary folders
         return self
 
@@ -291,9 +294,9 @@ class StagedFolder:
         return self.dest
 
 
-# -- one writer per output -------------------------------------------------------------------------
+# -- one writer per output ----------------------------------------------------------------------
 
-_HELD = {}  # lock file -> [fd, depth]: a process re-entering its own lock (compare --report) passes
+_HELD = {}  # lock file -> [fd, depth]: a process re-enters its own lock (compare --report)
 _HELD_GUARD = threading.Lock()
 
 

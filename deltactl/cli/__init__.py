@@ -74,17 +74,17 @@ def _dispatch(args, stdout, stderr):
 #: What each command writes (the argument naming it): the one-writer lock is held on it while the
 #: command runs.  ``animate`` and ``report`` write into DIR (``animate --out`` elsewhere too).
 WRITES = {"simulate": ("out",), "compare": ("out",), "sweep": ("out",), "plan": ("out",),
-          "identify": ("out",), "excite": ("out",), "export-mjcf": ("out",), "animate": ("dir", "out"),
-          "report": ("dir",)}
+          "identify": ("out",), "excite": ("out",), "export-mjcf": ("out",),
+          "animate": ("dir", "out"), "report": ("dir",)}
 
 
 def _locked_dispatch(args, stdout, stderr):
     """:func:`_dispatch` holding the writer lock of every output of the command."""
     from deltactl.fileio import writer_lock
 
-    where = getattr(args, "dir", None) or getattr(args, "out", None)
-    command = f"deltactl {args.command}" + ("" if where is None else
-                                            f" {where}" if getattr(args, "dir", None) else f" --out {where}")
+    where = getattr(args, "dir", None)
+    where = f" {where}" if where else f" --out {args.out}" if getattr(args, "out", None) else ""
+    command = f"deltactl {args.command}{where}"
     with contextlib.ExitStack() as stack:
         for key in WRITES[args.command]:
             if getattr(args, key, None):
@@ -94,8 +94,8 @@ def _locked_dispatch(args, stdout, stderr):
 
 @contextlib.contextmanager
 def _signals_unwind():
-    """SIGTERM and SIGHUP raise :class:`~deltactl.errors.Terminated` in the main thread while inside,
-    so that staged folders and temporary files are removed as on Ctrl-C."""
+    """SIGTERM and SIGHUP raise :class:`~deltactl.errors.Terminated` in the main thread while
+    inside, so that staged folders and temporary files are removed as on Ctrl-C."""
     from deltactl.errors import Terminated
 
     def handler(signum, frame):

@@ -23,8 +23,7 @@ __all__ = ["COMMANDS", "add_parsers", "run"]
 COMMANDS = ("excite", "identify")
 
 
-#: Files that mark a results folder: an excitation is not written among them.
-RESULT_MARKERS = ("metrics.json", "comparison.json", "plan.json", "sweep.json", "identified.json")
+#: Files of results folders an excitation must not replace (nor be written beside, by their name).
 _RESULT_FILES = ("trajectory.csv", "samples.csv", "figure.png")
 
 
@@ -81,10 +80,8 @@ def _robot(args):
 
 def _excite(args, stdout):
     from deltactl.errors import InvalidInput
-    from deltactl.identification.excitation import design_excitation, write_csv
-
-    from deltactl.fileio import replaceable_file
-    from deltactl.identification.excitation import CSV_COLUMNS
+    from deltactl.fileio import RESULT_MARKERS, replaceable_file
+    from deltactl.identification.excitation import CSV_COLUMNS, design_excitation, write_csv
 
     out = Path(args.out)
     if out.is_dir():
@@ -93,9 +90,10 @@ def _excite(args, stdout):
         raise InvalidInput(f"cannot write {out}: the folder {out.parent} does not exist")
     held = [m for m in RESULT_MARKERS if (out.parent / m).is_file()]
     if held and (out.exists() or out.name in _RESULT_FILES):
-        raise InvalidInput(f"{out.parent} is a results folder (it holds {held[0]}); write the excitation "
-                           "elsewhere")
-    out = replaceable_file(out, args.force, lambda line: line == ",".join(CSV_COLUMNS), "deltactl excite")
+        raise InvalidInput(f"{out.parent} is a results folder (it holds {held[0]}); write the "
+                           "excitation elsewhere")
+    header = ",".join(CSV_COLUMNS)
+    out = replaceable_file(out, args.force, lambda line: line == header, "deltactl excite")
     e = design_excitation(_robot(args), period=args.period, harmonics=args.harmonics, speed_limit=args.speed_limit,
                           torque_limit=args.torque_limit, seed=args.seed, max_iter=args.max_iter)
     write_csv(out, e)

@@ -29,8 +29,8 @@ from deltactl.visual.runs import read_json
 __all__ = ["IDENTIFY_LAYOUT", "record", "markdown", "plot_torques", "write_identification"]
 
 #: The files ``deltactl identify`` writes (and ``deltactl report`` adds).
-IDENTIFY_LAYOUT = Layout(("identified.json", "identified.md", "figure.png", "report.html"), marker="identified.json",
-                         command="identify")
+IDENTIFY_LAYOUT = Layout(("identified.json", "identified.md", "figure.png", "report.html"),
+                         marker="identified.json", command="identify")
 _UNITS = {"m1": "kg", "m2": "kg", "mP": "kg", "I1": "kg m^2", "I2": "kg m^2", "damping": "N m s/rad",
           "coulomb_friction": "N m"}
 

@@ -201,7 +201,7 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
                    control_rate)
     config, record = _record(opt)
     out = Path(out)
-    with writer_lock(out, f"deltactl sweep --out {out}"):  # one sweep at a time appends to a folder
+    with writer_lock(out, f"deltactl sweep --out {out}"):  # one sweep at a time appends here
         done, new, run_s = _run(out, opt, config, record, progress)
         complete = len(done) == opt["samples"]
         csv_path = out / "samples.csv"

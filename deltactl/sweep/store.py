@@ -57,7 +57,8 @@ def check_folder(out):
     if (out / "plan.json").is_file():
         raise InvalidInput(f"{out} holds the results of `deltactl plan`, not a sweep; choose another --out")
     if results_of(out) == "identify":
-        raise InvalidInput(f"{out} holds the results of `deltactl identify`, not a sweep; choose another --out")
+        raise InvalidInput(f"{out} holds the results of `deltactl identify`, not a sweep; "
+                           "choose another --out")
     foreign = [e for e in foreign_entries(out, LAYOUT) if not (_PARTIAL.fullmatch(e.name) and e.is_file())]
     for entry in foreign:
         if entry.name in RUN_FILES or (entry.is_dir() and (entry / "metrics.json").exists()):

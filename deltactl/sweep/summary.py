@@ -173,12 +173,13 @@ def plot_sweep(table, controllers, path):
 
 
 def mark_running(out, done, record):
-    """Before new rows are appended: ``summary.md`` says the sweep is under way (an interrupted
-    sweep never leaves a summary of fewer rows than ``samples.csv`` holds); ``summary.png`` goes."""
+    """Before new rows are appended: ``summary.md`` says the sweep is under way, and
+    ``summary.png`` goes (a stopped sweep never leaves a summary of fewer rows than it holds)."""
     out = Path(out)
-    text = (f"# Monte-Carlo sweep: running\n\n**Partial**: the sweep is running or was interrupted with "
-            f"{len(done)} of {record['samples']} samples summarised before it; samples.csv holds the rows "
-            "done. Rerun the same command to finish and summarise them.\n")
+    text = (f"# Monte-Carlo sweep: running\n\n**Partial**: the sweep is running or was "
+            f"interrupted with {len(done)} of {record['samples']} samples summarised before it; "
+            "samples.csv holds the rows done. Rerun the same command to finish and summarise "
+            "them.\n")
     atomic_write(out / "summary.md", text)
     (out / "summary.png").unlink(missing_ok=True)
 

@@ -132,7 +132,7 @@ def _sweep(folder, animation):
 
 
 def _stale_summary(folder):
-    """A warning if ``summary.md`` names other rows than ``samples.csv`` holds (a grown sweep stopped)."""
+    """A warning if ``summary.md`` names other rows than ``samples.csv`` holds (sweep stopped)."""
     summary, rows_file = folder / "summary.md", folder / "samples.csv"
     if not (summary.is_file() and rows_file.is_file()):
         return ""
@@ -141,8 +141,8 @@ def _stale_summary(folder):
         rows = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b"")) - 1
     said = f"describes {m.group(1)} rows" if m else "does not say which rows it describes"
     return "" if m and int(m.group(1)) == rows else (
-        f'<p class="missing"><strong>Partial</strong>: summary.md {said}, samples.csv holds {rows}; '
-        "rerun the sweep's command to finish and summarise them.</p>")
+        f'<p class="missing"><strong>Partial</strong>: summary.md {said}, samples.csv holds '
+        f"{rows}; rerun the sweep's command to finish and summarise them.</p>")
 
 
 @kind("plan", "plan.json")

@@ -29,7 +29,8 @@ COMPARISON_FILES = ("comparison.json", "comparison.md", "comparison.png")
 #: A ``simulate`` results folder.
 RUN_LAYOUT = Layout(RUN_FILES + VISUAL_FILES, command="simulate")
 #: A ``compare`` results folder: one run folder per controller (any name) and the comparison.
-COMPARE_LAYOUT = Layout(COMPARISON_FILES + VISUAL_FILES, folders={"*": RUN_LAYOUT}, command="compare")
+COMPARE_LAYOUT = Layout(COMPARISON_FILES + VISUAL_FILES, folders={"*": RUN_LAYOUT},
+                        command="compare")
 
 #: A run keeps this many samples in memory before it streams them to disk.
 KEEP_SAMPLES = 2 ** 17

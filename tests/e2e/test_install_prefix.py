@@ -29,8 +29,12 @@ def test_a_relative_prefix_with_spaces_is_under_the_checkout(tmp_path):
 def test_an_empty_prefix_is_refused(tmp_path):
     install(tmp_path / "p")  # the library is built
     for prefix in ("", " "):
-        proc = subprocess.run(["make", "-s", "install", f"PREFIX={prefix}", f"DESTDIR={tmp_path}/d"], cwd=ROOT,
-                              capture_output=True, text=True)
+        proc = subprocess.run(
+            ["make", "-s", "install", f"PREFIX={prefix}", f"DESTDIR={tmp_path}/d"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+        )
         assert proc.returncode != 0
         assert "PREFIX is empty" in proc.stderr
         assert not (tmp_path / "d").exists()

@@ -20,8 +20,13 @@ COMMAND = [sys.executable, "-m", "deltactl"]
 
 
 def start(args, cwd):
-    return subprocess.Popen(COMMAND + [str(a) for a in args], cwd=cwd, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        COMMAND + [str(a) for a in args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def wait_for(condition, proc, timeout=90.0):
@@ -38,11 +43,24 @@ def staged(folder, name):
     return [p for p in Path(folder).iterdir() if p.name.startswith(f".{name}.partial-")]
 
 
-@pytest.mark.parametrize("command", [
-    ["compare", "--duration", "1.5", "--controllers", "ctc,smc"],
-    ["sweep", "--samples", "4", "--scheduler", "serial", "--duration", "0.3", "--controllers", "ctc",
-     "--no-progress"],
-])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["compare", "--duration", "1.5", "--controllers", "ctc,smc"],
+        [
+            "sweep",
+            "--samples",
+            "4",
+            "--scheduler",
+            "serial",
+            "--duration",
+            "0.3",
+            "--controllers",
+            "ctc",
+            "--no-progress",
+        ],
+    ],
+)
 def test_a_second_writer_is_refused_and_the_first_completes(tmp_path, command, robot):
     first = start(command + ["--out", "X"], tmp_path)
     # the first is writing: its staged folder (compare) or its samples (sweep) are there
@@ -51,7 +69,9 @@ def test_a_second_writer_is_refused_and_the_first_completes(tmp_path, command, r
     out, err = second.communicate(timeout=120)
     assert second.returncode == 2, err
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and f"pid {first.pid}" in lines[0] and f"deltactl {command[0]}" in lines[0], err
+    assert (
+        len(lines) == 1 and f"pid {first.pid}" in lines[0] and f"deltactl {command[0]}" in lines[0]
+    ), err
     out, err = first.communicate(timeout=300)
     assert first.returncode == 0, err
     if command[0] == "sweep":
@@ -75,10 +95,14 @@ def test_a_signal_mid_run_leaves_no_staged_folder(tmp_path, signum, robot):
 
 
 def test_sigterm_keeps_the_previous_results_whole(tmp_path, robot):
-    first = start(["simulate", "--controller", "ctc", "--duration", "0.05", "--out", "R"], tmp_path)
+    first = start(
+        ["simulate", "--controller", "ctc", "--duration", "0.05", "--out", "R"], tmp_path
+    )
     assert first.wait(timeout=120) == 0
     before = {p.name: p.read_bytes() for p in (tmp_path / "R").iterdir()}
-    proc = start(["simulate", "--controller", "ctc", "--duration", "30", "--out", "R", "--force"], tmp_path)
+    proc = start(
+        ["simulate", "--controller", "ctc", "--duration", "30", "--out", "R", "--force"], tmp_path
+    )
     wait_for(lambda: staged(tmp_path, "R"), proc)
     time.sleep(0.5)
     proc.send_signal(signal.SIGTERM)
@@ -89,8 +113,22 @@ def test_sigterm_keeps_the_previous_results_whole(tmp_path, robot):
 
 
 def test_a_grown_sweep_stopped_by_sigterm_says_its_summary_is_partial(tmp_path, robot):
-    args = ["sweep", "--scheduler", "serial", "--duration", "0.05", "--h", "1e-3", "--controllers", "ctc",
-            "--batch-size", "1", "--no-progress", "--out", "S"]
+    args = [
+        "sweep",
+        "--scheduler",
+        "serial",
+        "--duration",
+        "0.05",
+        "--h",
+        "1e-3",
+        "--controllers",
+        "ctc",
+        "--batch-size",
+        "1",
+        "--no-progress",
+        "--out",
+        "S",
+    ]
     small = start(args + ["--samples", "3"], tmp_path)
     assert small.wait(timeout=120) == 0, small.communicate()
     grown = start(args + ["--samples", "100000"], tmp_path)
@@ -102,7 +140,9 @@ def test_a_grown_sweep_stopped_by_sigterm_says_its_summary_is_partial(tmp_path, 
     rows = csv.read_text().count("\n") - 1
     summary = (tmp_path / "S" / "summary.md").read_text()
     assert "Partial" in summary and "3 samples x 1" not in summary, summary
-    report = subprocess.run(COMMAND + ["report", "S"], cwd=tmp_path, capture_output=True, text=True)
+    report = subprocess.run(
+        COMMAND + ["report", "S"], cwd=tmp_path, capture_output=True, text=True
+    )
     assert report.returncode == 0, report.stderr
     page = (tmp_path / "S" / "report.html").read_text()
     assert "Partial" in page and rows > 3

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from deltactl.cli import WRITES, _parser, main, public_name
+from deltactl.cli import WRITES, _parser, public_name
 from deltactl.errors import FolderBusy, InvalidInput
 from deltactl.fileio import StagedFolder, lock_file, writer_lock
 from tests import ROOT
@@ -34,7 +34,9 @@ def holder(tmp_path):
     procs = []
 
     def start(path):
-        p = subprocess.Popen([sys.executable, "-c", HOLDER, str(path)], stdout=subprocess.PIPE, text=True)
+        p = subprocess.Popen(
+            [sys.executable, "-c", HOLDER, str(path)], stdout=subprocess.PIPE, text=True
+        )
         procs.append(p)
         assert p.stdout.readline().strip() == "held"
         return p
@@ -95,9 +97,15 @@ def test_every_command_that_writes_holds_the_lock():
 def test_the_command_line_refuses_a_locked_out(tmp_path, holder, capsys):
     dest = tmp_path / "r"
     p = holder(dest)
-    for argv in (["simulate", "--controller", "ctc", "--duration", "0.01"], ["compare", "--duration", "0.01"],
-                 ["sweep", "--samples", "1", "--scheduler", "serial"],
-                 ["excite"], ["export-mjcf"], ["plan"], ["identify", tmp_path / "log.csv"]):
+    for argv in (
+        ["simulate", "--controller", "ctc", "--duration", "0.01"],
+        ["compare", "--duration", "0.01"],
+        ["sweep", "--samples", "1", "--scheduler", "serial"],
+        ["excite"],
+        ["export-mjcf"],
+        ["plan"],
+        ["identify", tmp_path / "log.csv"],
+    ):
         rc, err = cli(argv + ["--out", dest], capsys)
         assert_one_line_error(rc, err, f"pid {p.pid}", "deltactl compare")
     assert not dest.exists()
@@ -116,14 +124,18 @@ def test_a_link_as_out_is_followed_and_kept(tmp_path, capsys):
     cli(args + ["--force"], capsys, code=0)  # the exchange with existing results
     assert link.is_symlink() and os.readlink(link) == str(target)
     assert (target / "metrics.json").is_file() and (target / "trajectory.csv").is_file()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "target"] and no_partial_files(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "target"] and no_partial_files(
+        tmp_path
+    )
 
 
 def test_force_replaces_only_a_file_of_the_same_command(tmp_path, capsys):
     run = tmp_path / "run"
     cli(["simulate", "--controller", "ctc", "--duration", "0.02", "--out", run], capsys, code=0)
     before = (run / "trajectory.csv").read_bytes()
-    rc, err = cli(["excite", "--out", run / "trajectory.csv", "--force", "--max-iter", "1"], capsys)
+    rc, err = cli(
+        ["excite", "--out", run / "trajectory.csv", "--force", "--max-iter", "1"], capsys
+    )
     assert_one_line_error(rc, err, "results folder", "metrics.json")
     assert (run / "trajectory.csv").read_bytes() == before
     mine = tmp_path / "mine.csv"
@@ -141,7 +153,7 @@ def test_force_replaces_only_a_file_of_the_same_command(tmp_path, capsys):
 
 
 def test_another_commands_folder_is_named_not_called_foreign(tmp_path):
-    """An animated run (animation.gif) given to identify --force: the run is named, not its files."""
+    """An animated run (animation.gif) given to identify --force: the run is named, not a file."""
     from deltactl.identification.output import IDENTIFY_LAYOUT
 
     (tmp_path / "metrics.json").write_text("{}")
@@ -157,12 +169,16 @@ def test_messages_name_the_destination_not_the_temporary_names(tmp_path, capsys)
     assert public_name("/a/.animation.gif.8kx.partial.gif") == "/a/animation.gif"
     assert public_name("/a/.r.old-abc/results") == "/a/r/results"
     assert public_name("/a/b.csv") == "/a/b.csv"
-    rc, err = cli(["simulate", "--controller", "ctc", "--duration", "0.01", "--out", "/proc/e7"], capsys)
+    rc, err = cli(
+        ["simulate", "--controller", "ctc", "--duration", "0.01", "--out", "/proc/e7"], capsys
+    )
     assert_one_line_error(rc, err, "/proc/e7")
     assert "partial" not in err
 
 
-def test_a_failed_cache_build_leaves_no_temporary_file(tmp_path, fake_compiler, monkeypatch, robot):
+def test_a_failed_cache_build_leaves_no_temporary_file(
+    tmp_path, fake_compiler, monkeypatch, robot
+):
     from deltactl.model import library
 
     cc, _ = fake_compiler(tmp_path)
@@ -183,8 +199,26 @@ def test_a_failed_cache_build_leaves_no_temporary_file(tmp_path, fake_compiler, 
 
 def test_report_marks_a_summary_of_other_rows_partial(tmp_path, capsys):
     out = tmp_path / "s"
-    cli(["sweep", "--samples", "2", "--scheduler", "serial", "--duration", "0.02", "--h", "1e-3",
-         "--controllers", "ctc", "--out", out, "--no-progress"], capsys, code=0)
+    cli(
+        [
+            "sweep",
+            "--samples",
+            "2",
+            "--scheduler",
+            "serial",
+            "--duration",
+            "0.02",
+            "--h",
+            "1e-3",
+            "--controllers",
+            "ctc",
+            "--out",
+            out,
+            "--no-progress",
+        ],
+        capsys,
+        code=0,
+    )
     summary = (out / "summary.md").read_text()
     assert "Computed from 2 rows of samples.csv" in summary
     cli(["report", out], capsys, code=0)
