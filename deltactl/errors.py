@@ -50,9 +50,19 @@ class FolderBusy(InvalidInput):
 class Terminated(KeyboardInterrupt):
     """SIGTERM or SIGHUP, raised in the main thread so that cleanup runs (``signum``)."""
 
+    #: The signal received, once one is: raised inside C code (CasADi) the exception can be
+    #: lost or turned into another, so long loops also call :meth:`check`.
+    received = None
+
     def __init__(self, signum):
         super().__init__(f"signal {signum}")
         self.signum = signum
+
+    @classmethod
+    def check(cls):
+        """Raise :class:`Terminated` if a signal was received (and its exception lost)."""
+        if cls.received is not None:
+            raise cls(cls.received)
 
 
 class PlanningError(DeltactlError, RuntimeError):

@@ -99,6 +99,7 @@ def _signals_unwind():
     from deltactl.errors import Terminated
 
     def handler(signum, frame):
+        Terminated.received = signum
         raise Terminated(signum)
 
     if threading.current_thread() is not threading.main_thread():
@@ -137,8 +138,10 @@ def _on_user_path(exc, args):
 
 def main(argv=None, stdout=None, stderr=None):
     """Entry point of the ``deltactl`` command; returns the exit code."""
+    from deltactl.errors import Terminated
+
     stdout, stderr = stdout or sys.stdout, stderr or sys.stderr
-    args = None
+    args, Terminated.received = None, None
     try:
         with _signals_unwind():
             args = _parser().parse_args(argv)
@@ -155,7 +158,12 @@ def main(argv=None, stdout=None, stderr=None):
         print(f"deltactl: error: {public_name(exc.filename)}: {exc.strerror or exc}", file=stderr)
         return 2
     except KeyboardInterrupt as exc:
-        return 128 + getattr(exc, "signum", signal.SIGINT)
+        return 128 + (getattr(exc, "signum", None) or Terminated.received or signal.SIGINT)
+    except Exception:
+        if Terminated.received is None:  # else the signal's exception was turned into this one
+            raise
+        print("deltactl: interrupted by a signal; nothing half-written is left", file=stderr)
+        return 128 + Terminated.received
 
 
 _STAGED = re.compile(r"^\.(.+?)\.(?:partial|old)-[^/]*$|^\.(.+?)\.[^./]+\.partial(?:\.\w+)?$")

@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 
 from deltactl.control.controllers import make_controller
-from deltactl.errors import InvalidInput, SchedulerError
+from deltactl.errors import InvalidInput, SchedulerError, Terminated
 from deltactl.fileio import writer_lock
 from deltactl.sweep import execution, store
 from deltactl.sweep.draws import REAL_RANGES, batches, horizon_for
@@ -108,6 +108,7 @@ def _run(out, opt, config, record, progress):
         t_run = time.perf_counter()
         try:
             for k, (batch, rows) in enumerate(results, 1):
+                Terminated.check()  # a signal whose exception C code lost
                 store.append_rows(csv_path, rows)
                 done.update(batch)
                 new += len(batch)

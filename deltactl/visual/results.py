@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from deltactl.contract import COMMANDED_CSV_COLUMNS, METRIC_KEYS, RUN_CSV_COLUMNS
+from deltactl.errors import Terminated
 from deltactl.fileio import Layout
 from deltactl.simulation.metrics import MetricsAccumulator
 
@@ -73,6 +74,7 @@ class RunWriter:
 
     def add(self, *cols):
         """Take a batch of consecutive samples (the columns of :data:`deltactl.simulation.runner.SAMPLE_FIELDS`)."""
+        Terminated.check()  # a signal whose exception C code lost: stop at the next chunk
         self._held.append(cols)
         self._n_held += len(cols[0])
         if self._n_held > KEEP_SAMPLES:

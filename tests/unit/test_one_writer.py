@@ -6,6 +6,7 @@ Two processes of the command line on one folder, and signals, are in
 """
 
 import os
+import signal
 import subprocess
 import sys
 import textwrap
@@ -229,3 +230,40 @@ def test_report_marks_a_summary_of_other_rows_partial(tmp_path, capsys):
     cli(["report", out], capsys, code=0)
     page = (out / "report.html").read_text()
     assert "Partial</strong>: summary.md describes 2 rows, samples.csv holds 3" in page
+
+
+def _swallowing_command(then):
+    """A command whose SIGTERM exception is lost in "C code" (as CasADi may), then ``then()``."""
+
+    def dispatch(args, stdout, stderr):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+        except BaseException:  # noqa: B036 - what C code does to the exception
+            pass
+        return then()
+
+    return dispatch
+
+
+def test_a_signal_whose_exception_is_lost_still_stops_the_command(tmp_path, monkeypatch, capsys):
+    from deltactl import cli as cli_module
+    from deltactl.errors import Terminated
+
+    def loop():
+        for _ in range(100):
+            Terminated.check()  # a long loop's check
+            time.sleep(0.01)
+        return 0
+
+    monkeypatch.setattr(cli_module, "_dispatch", _swallowing_command(loop))
+    assert cli_module.main(["report", str(tmp_path)]) == 143
+
+    def converted():
+        raise SystemError("DM.__array__ returned a result with an exception set")
+
+    monkeypatch.setattr(cli_module, "_dispatch", _swallowing_command(converted))
+    assert cli_module.main(["report", str(tmp_path)]) == 143
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == ["deltactl: interrupted by a signal; nothing half-written is left"]
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
