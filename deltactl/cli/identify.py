@@ -24,6 +24,10 @@ __all__ = ["COMMANDS", "add_parsers", "run"]
 COMMANDS = ("excite", "identify")
 
 
+#: Files of results folders an excitation must not replace (nor be written beside, by their name).
+_RESULT_FILES = ("trajectory.csv", "samples.csv", "figure.png")
+
+
 def _robot_options(p, what):
     from deltactl.simulation.presets import PRESETS
 
@@ -77,18 +81,23 @@ def _robot(args):
 
 def _excite(args, stdout, stderr):
     from deltactl.errors import InvalidInput
-    from deltactl.identification.excitation import design_excitation, write_csv
+    from deltactl.fileio import RESULT_MARKERS, replaceable_file
+    from deltactl.identification.excitation import CSV_COLUMNS, design_excitation, write_csv
     from deltactl.progress import Progress
 
     out = Path(args.out)
     if out.is_dir():
         raise InvalidInput(f"--out {out} is a folder; give a file name such as traj.csv")
-    if out.exists() and not args.force:
-        raise InvalidInput(f"{out} exists; pass --force to replace it")
     if not out.parent.is_dir():
         raise InvalidInput(f"cannot write {out}: the folder {out.parent} does not exist")
     if not os.access(out.parent, os.W_OK | os.X_OK):  # refused before the optimisation
         raise InvalidInput(f"cannot write {out}: the folder {out.parent} is not writable")
+    held = [m for m in RESULT_MARKERS if (out.parent / m).is_file()]
+    if held and (out.exists() or out.name in _RESULT_FILES):
+        raise InvalidInput(f"{out.parent} is a results folder (it holds {held[0]}); write the "
+                           "excitation elsewhere")
+    header = ",".join(CSV_COLUMNS)
+    out = replaceable_file(out, args.force, lambda line: line == header, "deltactl excite")
     e = design_excitation(_robot(args), period=args.period, harmonics=args.harmonics, speed_limit=args.speed_limit,
                           torque_limit=args.torque_limit, seed=args.seed, max_iter=args.max_iter,
                           progress=Progress("excite", stderr))

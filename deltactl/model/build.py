@@ -103,10 +103,14 @@ def estimate_seconds(kops, kind="runtime", jobs=None):
 def _commit(tmp, dest):
     """Write ``tmp``'s digest beside it, then rename both into place (the library first)."""
     dfd, dtmp = tempfile.mkstemp(suffix=".sha256", dir=dest.parent)
-    with os.fdopen(dfd, "w") as f:
-        f.write(sha256(tmp) + "\n")
-    os.replace(tmp, dest)
-    os.replace(dtmp, dest.with_name(dest.name + ".sha256"))
+    try:
+        with os.fdopen(dfd, "w") as f:
+            f.write(sha256(tmp) + "\n")
+        os.replace(tmp, dest)
+        os.replace(dtmp, dest.with_name(dest.name + ".sha256"))
+    finally:  # a failed rename, Ctrl-C or SIGTERM leaves no temporary digest in the cache
+        if os.path.exists(dtmp):
+            os.unlink(dtmp)
 
 
 def _failed(cc, what, proc):

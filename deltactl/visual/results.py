@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from deltactl.contract import COMMANDED_CSV_COLUMNS, METRIC_KEYS, RUN_CSV_COLUMNS
+from deltactl.errors import Terminated
 from deltactl.fileio import Layout
 from deltactl.jsonio import dumps
 from deltactl.simulation.metrics import MetricsAccumulator
@@ -27,9 +28,10 @@ VISUAL_FILES = ("animation.gif", "animation.mp4", "report.html")
 RUN_FILES = ("metrics.json", "trajectory.csv", "figure.png")
 COMPARISON_FILES = ("comparison.json", "comparison.md", "comparison.png")
 #: A ``simulate`` results folder.
-RUN_LAYOUT = Layout(RUN_FILES + VISUAL_FILES)
+RUN_LAYOUT = Layout(RUN_FILES + VISUAL_FILES, command="simulate")
 #: A ``compare`` results folder: one run folder per controller (any name) and the comparison.
-COMPARE_LAYOUT = Layout(COMPARISON_FILES + VISUAL_FILES, folders={"*": RUN_LAYOUT})
+COMPARE_LAYOUT = Layout(COMPARISON_FILES + VISUAL_FILES, folders={"*": RUN_LAYOUT},
+                        command="compare")
 
 #: A run keeps this many samples in memory before it streams them to disk.
 KEEP_SAMPLES = 2 ** 17
@@ -72,6 +74,7 @@ class RunWriter:
 
     def add(self, *cols):
         """Take a batch of consecutive samples (the columns of :data:`deltactl.simulation.runner.SAMPLE_FIELDS`)."""
+        Terminated.check()  # a signal whose exception C code lost: stop at the next chunk
         self._held.append(cols)
         self._n_held += len(cols[0])
         if self._n_held > KEEP_SAMPLES:
