@@ -74,12 +74,6 @@ def test_compare_is_bitwise_reproducible(compared):
         assert ma == mb
 
 
-def test_compare_takes_a_few_seconds(compared, measured):
-    _, elapsed = compared
-    measured("deltactl compare (paper's study), command to written results", elapsed, "s")
-    assert elapsed < 30  # a generous bound for a loaded shared machine; measured 3-8 s
-
-
 def test_console_script_reports_errors_in_one_line(tmp_path):
     proc = run([str(CONSOLE), "simulate", "--controller", "ctc", "--Kp", "-5", "--out", "r"], cwd=tmp_path)
     assert proc.returncode == 2 and proc.stderr.startswith("deltactl: error: ") and "Kp" in proc.stderr

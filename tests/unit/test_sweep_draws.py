@@ -1,7 +1,6 @@
 """A sweep's samples: draws from (seed, index) only, rows that are the runs of their draws, lazy batches."""
 
 import math
-import time
 import tracemalloc
 
 import numpy as np
@@ -86,21 +85,30 @@ def test_draws_do_not_depend_on_batch_size(tmp_path, monkeypatch):
 
 
 def test_a_sweep_of_1e8_samples_starts_at_once_and_its_partial_summary_works(tmp_path):
-    """No list of 10^8 indices or draws: the first batch is written within seconds, and resumes too."""
-    t0 = time.perf_counter()
-    s = sweep.run_sweep(tmp_path, samples=10 ** 8, max_batches=1, scheduler="serial", duration=0.01,
-                        controllers="ctc,nnsmc", progress=False)
-    first = time.perf_counter() - t0
-    assert first < 20, f"{first:.1f} s for the first batch of a 10^8-sample sweep"
+    """No list of 10^8 indices or draws: the first batch is written in memory of its own size,
+    and resumes too (10^8 int64 indices alone would be 800 MB; Python's and numpy's allocations
+    are traced, so the bound holds on a loaded machine as on an idle one)."""
+    tracemalloc.start()
+    try:
+        s = sweep.run_sweep(tmp_path, samples=10 ** 8, max_batches=1, scheduler="serial", duration=0.01,
+                            controllers="ctc,nnsmc", progress=False)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 100e6, f"{peak / 1e6:.0f} MB for the first batch of a 10^8-sample sweep"
     assert not s["complete"] and s["done"] == s["new"] == sweep.DEFAULT_BATCH_SIZE
     assert s["samples_summarised"] == sweep.DEFAULT_BATCH_SIZE
     md = (tmp_path / "summary.md").read_text()
     assert f"**Partial**: {sweep.DEFAULT_BATCH_SIZE} of {10 ** 8} samples done" in md
     assert (tmp_path / "summary.png").stat().st_size > 0
-    t0 = time.perf_counter()
-    again = sweep.run_sweep(tmp_path, samples=10 ** 8, max_batches=1, scheduler="serial", duration=0.01,
-                            controllers="ctc,nnsmc", batch_size=5, progress=False)
-    assert time.perf_counter() - t0 < 20
+    tracemalloc.start()
+    try:
+        again = sweep.run_sweep(tmp_path, samples=10 ** 8, max_batches=1, scheduler="serial", duration=0.01,
+                                controllers="ctc,nnsmc", batch_size=5, progress=False)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 100e6, f"{peak / 1e6:.0f} MB to resume a 10^8-sample sweep"
     first = sweep.DEFAULT_BATCH_SIZE
     assert again["done"] == first + 5 and again["new"] == 5
     assert sorted(set(sweep.read_samples(tmp_path / "samples.csv")["sample"])) == list(range(first + 5))
