@@ -21,6 +21,7 @@ def _parser():
     from deltactl.cli import identify as identify_commands
     from deltactl.cli import mjcf as mjcf_command
     from deltactl.cli import plan as plan_command
+    from deltactl.cli import robot as robot_command
     from deltactl.cli import run as run_commands
     from deltactl.cli import sweep as sweep_command
     from deltactl.cli import visual
@@ -34,6 +35,7 @@ def _parser():
     mjcf_command.add_parser(sub)
     identify_commands.add_parsers(sub)
     plan_command.add_parser(sub)
+    robot_command.add_parser(sub)
     return ap
 
 
@@ -58,6 +60,10 @@ def _dispatch(args, stdout, stderr):
         from deltactl.cli.plan import run
 
         return run(args, stdout, stderr)
+    if args.command == "robot":
+        from deltactl.cli.robot import run
+
+        return run(args, stdout, stderr)
     if args.command == "export-mjcf":
         from deltactl.cli.mjcf import run
 
@@ -68,7 +74,7 @@ def _dispatch(args, stdout, stderr):
 def _user_paths(args):
     """Paths the user named on the command line (an OSError on one of them is the user's to fix)."""
     out = []
-    for key in ("out", "trajectory", "log", "validate", "dir"):
+    for key in ("out", "trajectory", "log", "validate", "dir", "robot", "model"):
         v = getattr(args, key, None)
         if v:
             out.append(os.path.abspath(v))

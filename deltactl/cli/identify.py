@@ -24,10 +24,9 @@ COMMANDS = ("excite", "identify")
 
 
 def _robot_options(p, what):
-    from deltactl.simulation.presets import PRESETS
-
-    p.add_argument("--robot", choices=tuple(PRESETS), default="paper",
-                   help=f"the robot whose {what} (default paper; industrial: the Autonox24 RL5 Delta)")
+    p.add_argument("--robot", default="paper", metavar="NAME|FILE",
+                   help=f"the robot whose {what}: a preset (paper, default; industrial: the Autonox24 RL5 "
+                        "Delta) or a robot file (TOML; deltactl robot show)")
     p.add_argument("--robot-param", action="append", default=[], metavar="NAME=VALUE",
                    help="change one of the robot's parameters (repeatable)")
     p.add_argument("--force", action="store_true", help="replace an existing output")
@@ -67,11 +66,10 @@ def add_parsers(sub):
 
 
 def _robot(args):
-    from deltactl.cli.options import robot_params
+    from deltactl.cli.options import robot_params, robot_preset
     from deltactl.model.delta import Delta
-    from deltactl.simulation.presets import preset
 
-    return Delta(robot_params(args.robot_param, base=preset(args.robot).params))
+    return Delta(robot_params(args.robot_param, base=robot_preset(args.robot).params))
 
 
 def _excite(args, stdout):

@@ -11,7 +11,7 @@ Errors are :class:`~deltactl.errors.InvalidInput` (one line on stderr, exit code
 
 import argparse
 
-from deltactl.cli.options import robot_params
+from deltactl.cli.options import ROBOT_HELP, robot_params, robot_preset
 from deltactl.contract import PARAM_NAMES
 
 __all__ = ["COMMANDS", "add_parser", "run"]
@@ -39,6 +39,7 @@ def add_parser(sub):
     e.add_argument("--out", metavar="FILE", required=True, help="the MJCF file to write (its folder must exist)")
     e.add_argument("--robot-param", metavar="NAME=VALUE", action="append", default=[],
                    help=f"change one of the robot's parameters ({', '.join(PARAM_NAMES)}; SI units); repeatable")
+    e.add_argument("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP)
     e.add_argument("--home", type=_point, default=(0.0, 0.0, 0.7), metavar="X,Y,Z",
                    help="platform point of the keyframe 'home', m (default 0,0,0.7: the paper's start)")
     e.add_argument("--force", action="store_true", help="replace FILE if it exists")
@@ -48,7 +49,7 @@ def run(args, stdout=None, stderr=None):
     """Carry out a parsed ``export-mjcf``; print what was written; return the exit code."""
     from deltactl.model.mjcf import export_mjcf
 
-    params = robot_params(args.robot_param)
+    params = robot_params(args.robot_param, base=robot_preset(args.robot).params)
     path, theta = export_mjcf(args.out, params, home=args.home, force=args.force)
     print(f"mjcf: {path} ({path.stat().st_size} bytes; keyframe home: theta = "
           f"{', '.join(f'{t:.4f}' for t in theta)} rad)", file=stdout)

@@ -9,7 +9,18 @@ from deltactl.control.controllers import DEFAULT_ARCTAN_C
 from deltactl.errors import InvalidInput
 
 __all__ = ["Parser", "UsageError", "number", "integer", "gain", "robot_params", "add_run_options", "SENSING_OPTIONS",
-           "GAIN_OPTIONS"]
+           "GAIN_OPTIONS", "ROBOT_HELP", "robot_preset"]
+
+#: The help of every ``--robot``: a preset's name or a robot file.
+ROBOT_HELP = ("the robot: a preset (paper, default; industrial: an Autonox24 RL5 Delta with gears, friction, a "
+              "torque limit, encoders and 2 kHz control with delay) or a robot file (TOML; deltactl robot show)")
+
+
+def robot_preset(value):
+    """The :class:`~deltactl.simulation.presets.Preset` of ``--robot`` (a preset's name or a robot file)."""
+    from deltactl.simulation.robot_spec import robot_preset as resolve
+
+    return resolve(value)
 
 #: Gain options of simulate/compare: the controllers that take them and the field they set.
 GAIN_OPTIONS = {
@@ -98,12 +109,8 @@ def robot_params(items, base=None):
 
 def add_run_options(p):
     """The options of ``simulate`` and ``compare`` (those left unset take the ``--robot`` preset's values)."""
-    from deltactl.simulation.presets import PRESETS
-
     a = p.add_argument
-    a("--robot", choices=tuple(PRESETS), default="paper",
-      help="the robot, its task, gains and conditions (default paper; industrial: an Autonox24 RL5 Delta "
-           "with gears, friction, a torque limit, encoders and 2 kHz control with delay)")
+    a("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP + "; with its task, gains and conditions")
     a("--duration", type=number, default=2.0, help="simulated time, s (default 2)")
     a("--mismatch", type=number, default=1.3, help="controllers' masses and inertias = robot's x this (default 1.3)")
     a("--no-disturbance", action="store_true", help="switch the joint disturbance off")

@@ -15,7 +15,7 @@ import argparse
 import re
 from pathlib import Path
 
-from deltactl.cli.options import number
+from deltactl.cli.options import ROBOT_HELP, number, robot_preset
 from deltactl.errors import InvalidInput
 
 __all__ = ["COMMANDS", "add_parser", "run"]
@@ -40,8 +40,6 @@ def _point(text):
 def add_parser(sub):
     """Add ``plan`` to ``sub`` (the result of ``add_subparsers``)."""
     from deltactl.planning import METHODS
-    from deltactl.simulation.presets import PRESETS
-
     p = sub.add_parser("plan", help="plan a minimum-time pick-and-place cycle under the robot's limits",
                        description="The cycle pick -> place -> pick over the lift height (default the standard "
                        "25/305/25 mm cycle), planned against the robot's torque limit with its compiled model, "
@@ -64,7 +62,7 @@ def add_parser(sub):
     a("--method", choices=METHODS, default="optimal",
       help="optimal: minimum time by IPOPT on the compiled model (default); polynomial or cycloidal: the path "
            "time-scaled by that law, shortest duration by bisection")
-    a("--robot", choices=tuple(PRESETS), default="paper", help="the robot (default paper)")
+    a("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP)
     a("--out", required=True, metavar="DIR", help="plan folder")
     a("--force", action="store_true", help="replace a plan already in --out (only files deltactl wrote)")
     a("--report", action="store_true", help="also write --out/report.html")
@@ -79,8 +77,6 @@ def _refuse_other_kind(dest):
 
 def _summary(plan, dest):
     """The lines printed after a plan is written."""
-    from deltactl.simulation.presets import preset
-
     rec, task = plan.record(), plan.task
     lines = [f"plan: {plan.method}, {task.robot} robot, {task.payload:g} kg: cycle {plan.cycle_time_s:.3f} s, "
              f"{plan.picks_per_minute:.1f} picks/min -> {dest}"]
@@ -97,9 +93,9 @@ def _summary(plan, dest):
                  f"{rep['cycle_max_error_m']:.2g} m over the cycle; torque margin "
                  f"{100 * v['margins']['torque_Nm']:.2f} %; lift clearance kept at all {v['samples']} samples")
     params = [f"--robot-param payload={task.payload:g}"] if task.payload else []
-    if task.limits.torque != preset(task.robot).params.torque_limit:
+    if task.limits.torque != robot_preset(task.robot_file or task.robot).params.torque_limit:
         params.append(f"--robot-param torque_limit={task.limits.torque:g}")
-    lines.append(" ".join(["track it: deltactl simulate --robot", task.robot, *params, "--trajectory",
+    lines.append(" ".join(["track it: deltactl simulate --robot", task.robot_file or task.robot, *params, "--trajectory",
                            str(dest / "trajectory.csv"), f"--duration {plan.cycle_time_s:.3f} --controller nnsmc"]))
     return lines
 
@@ -110,7 +106,7 @@ def run(args, stdout, stderr):
     from deltactl.planning import make_task, plan_cycle
     from deltactl.planning.output import PLAN_LAYOUT, write_plan_files
 
-    task = make_task(args.robot, pick=args.pick, place=args.place, lift=args.lift, payload=args.payload,
+    task = make_task(robot_preset(args.robot), pick=args.pick, place=args.place, lift=args.lift, payload=args.payload,
                      torque_limit=args.torque_limit, speed_limit=args.speed_limit, jerk_limit=args.jerk_limit)
     staged = StagedFolder(Path(args.out), PLAN_LAYOUT)
     _refuse_other_kind(staged.dest)

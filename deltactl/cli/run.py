@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from deltactl._version import __version__
-from deltactl.cli.options import GAIN_OPTIONS, SENSING_OPTIONS, robot_params
+from deltactl.cli.options import GAIN_OPTIONS, SENSING_OPTIONS, robot_params, robot_preset
 from deltactl.control.controllers import CONTROLLERS, PAPER_CONTROLLERS, make_controller
 from deltactl.errors import InvalidInput, SimulationDiverged
 from deltactl.fileio import StagedFolder
@@ -85,9 +85,7 @@ def _setup(args, names):
     """Validate every option, then build the robot, the horizon, the controllers and the run's conditions."""
     from deltactl.model.delta import Delta
     from deltactl.simulation.horizon import Horizon
-    from deltactl.simulation.presets import preset
-
-    pre = preset(args.robot)
+    pre = robot_preset(args.robot)
     ctrls = {n: make_controller(n, _gains(args, n, pre.gains.get(n, {}))) for n in names}
     params = robot_params(args.robot_param, base=pre.params)
     model = pre.model_params(params, args.mismatch)

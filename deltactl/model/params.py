@@ -11,6 +11,7 @@ import numpy as np
 
 from deltactl.contract import MISMATCH_SCALED, PARAM_NAMES, PARAMETERS, PLANT_FIELDS
 from deltactl.errors import InvalidInput, InvalidType
+from deltactl.model import robot_file
 from deltactl.model.robots import INDUSTRIAL
 from deltactl.validation import positive, real
 
@@ -71,6 +72,22 @@ class _ParamsMethods:
     def as_dict(self):
         """``{name: value}`` of every field."""
         return dataclasses.asdict(self)
+
+    @classmethod
+    def from_toml(cls, path):
+        """The robot of a robot file (:mod:`deltactl.model.robot_file`): its ``preset`` (default the
+        paper's) with the file's values; the ``[sensing]`` table, if any, is not read here.
+
+        Raises
+        ------
+        InvalidInput
+            One line naming the file and the key at fault.
+        """
+        return robot_file.build(cls, robot_file.read_params(path)[1], path)
+
+    def to_toml(self):
+        """Every field as a robot file's lines (SI units), which :meth:`from_toml` reads back exactly."""
+        return robot_file.params_toml(self)
 
 
 def _doc():

@@ -20,7 +20,7 @@ from deltactl.errors import InvalidInput
 from deltactl.model.delta import SINGULARITY_THRESHOLD
 from deltactl.planning.motion import joint_motion, torques
 from deltactl.planning.path import Path
-from deltactl.simulation.presets import preset
+from deltactl.simulation.presets import Preset, preset
 from deltactl.validation import finite_vector3, nonnegative, positive
 
 __all__ = ["Limits", "Task", "make_task", "check_task", "WORKING_HEIGHT", "STANDARD_ACROSS", "STANDARD_LIFT",
@@ -72,6 +72,8 @@ class Task:
     limits : Limits
     torque_limit_source : str
         Where the torque limit comes from: the preset, the paper-robot estimate, or the user.
+    robot_file : str or None
+        The robot file the robot was read from, if any.
     """
 
     robot: str
@@ -81,6 +83,7 @@ class Task:
     lift: float
     limits: Limits
     torque_limit_source: str
+    robot_file: str | None = None
 
     @property
     def payload(self):
@@ -110,7 +113,8 @@ def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=
 
     Parameters
     ----------
-    robot : {"paper", "industrial"}
+    robot : {"paper", "industrial"} or Preset
+        A preset's name, or a preset (a robot file's: :func:`deltactl.simulation.robot_spec.robot_preset`).
     pick, place : array_like (3,), optional
         m; default the standard cycle on the robot's working plane.
     lift : float
@@ -127,7 +131,8 @@ def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=
     InvalidInput
         One line naming the value.
     """
-    pre = preset(robot)
+    pre = robot if isinstance(robot, Preset) else preset(robot)
+    robot = pre.name
     lift, payload = positive(lift, "lift"), nonnegative(payload, "payload")
     z = WORKING_HEIGHT[robot]
     pick = np.array([-STANDARD_ACROSS / 2, 0.0, z]) if pick is None else finite_vector3(pick, "pick")
@@ -135,13 +140,13 @@ def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=
     if torque_limit is not None:
         source, limit = "given", positive(torque_limit, "torque limit")
     elif math.isfinite(pre.params.torque_limit):
-        source, limit = f"the {robot} preset", pre.params.torque_limit
+        source, limit = f"the robot file {pre.file}" if pre.file else f"the {robot} preset", pre.params.torque_limit
     else:
         source, limit = "estimate: 8.23 x the peak torque of the paper's task (deltactl.planning.task)", \
             PAPER_TORQUE_LIMIT
     limits = Limits(limit, _limit(speed_limit, "speed limit"), _limit(jerk_limit, "jerk limit"))
     params = dataclasses.replace(pre.params, payload=payload, torque_limit=limit)
-    return Task(robot, params, pick, place, lift, limits, source)
+    return Task(robot, params, pick, place, lift, limits, source, pre.file)
 
 
 def _where(x):

@@ -48,6 +48,8 @@ class Preset:
         Hz, in sampled mode.
     sensing : Sensing
     description : str
+    file : str or None
+        The robot file it was read from (:mod:`deltactl.simulation.robot_spec`), None for a preset.
     """
 
     name: str
@@ -60,6 +62,7 @@ class Preset:
     control_rate: float
     sensing: Sensing
     description: str
+    file: str | None = None
 
 
 def _scaled_model(params, mismatch):

@@ -133,7 +133,7 @@ def test_quantisation_and_delay_cost_accuracy(robot):
     (["--mode", "sampled", "--delay", "200"], "longer than the run"),
     (["--encoder-counts", "1024"], "applies to the sampled mode"),
     (["--robot-param", "torque_limit=0"], "torque_limit=0.0 must be positive"),
-    (["--robot", "factory"], "invalid choice"),
+    (["--robot", "factory"], "neither a preset"),
 ])
 def test_bad_real_robot_values_get_one_line(tmp_path, capsys, args, words):
     code = main(["simulate", "--controller", "ctc", "--duration", "0.1", "--out", str(tmp_path / "o"), *args])
