@@ -65,11 +65,20 @@ def add_parsers(sub):
     _robot_options(i, "geometry and drive are used")
 
 
-def _robot(args):
+def _preset(args):
+    """``--robot``'s preset with ``--robot-param``'s changes."""
+    import dataclasses
+
     from deltactl.cli.options import robot_params, robot_preset
+
+    pre = robot_preset(args.robot)
+    return dataclasses.replace(pre, params=robot_params(args.robot_param, base=pre.params))
+
+
+def _robot(args):
     from deltactl.model.delta import Delta
 
-    return Delta(robot_params(args.robot_param, base=robot_preset(args.robot).params))
+    return Delta(_preset(args).params)
 
 
 def _excite(args, stdout):
@@ -99,15 +108,18 @@ def _identify(args, stdout):
     from deltactl.identification.estimate import identify
     from deltactl.identification.logs import DEFAULT_CUTOFF, read_log
     from deltactl.identification.output import IDENTIFY_LAYOUT, write_identification
+    from deltactl.model.delta import Delta
 
     StagedFolder(Path(args.out), IDENTIFY_LAYOUT).check(args.force)  # before any work
     cutoff = DEFAULT_CUTOFF if args.cutoff is None else args.cutoff
-    robot = _robot(args)
+    pre = _preset(args)
+    robot = Delta(pre.params)
     log = read_log(args.log, cutoff)
     validate = read_log(args.validate, cutoff) if args.validate else None
     ident = identify(log, robot, validate=validate, cutoff=cutoff, held=args.torques == "held")
-    dest = write_identification(args.out, ident, log, validate, args.robot, force=args.force)
-    print(f"identified: {dest / 'identified.json'}, identified.md, figure.png", file=stdout)
+    dest = write_identification(args.out, ident, log, validate, args.robot, force=args.force, robot=pre)
+    more = ", robot.toml" if (dest / "robot.toml").exists() else " (no robot.toml: see identified.md)"
+    print(f"identified: {dest / 'identified.json'}, identified.md, figure.png{more}", file=stdout)
     for name, e in ident.base_parameters().items():
         print(f"  {name:17s} {e['value']:12.6g} ± {e['std']:.3g}", file=stdout)
     val = "" if ident.validation_rms is None else f", validation RMS {ident.validation_rms:.4g} N m"

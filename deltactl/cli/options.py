@@ -112,7 +112,10 @@ def add_run_options(p):
     a = p.add_argument
     a("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP + "; with its task, gains and conditions")
     a("--duration", type=number, default=2.0, help="simulated time, s (default 2)")
-    a("--mismatch", type=number, default=1.3, help="controllers' masses and inertias = robot's x this (default 1.3)")
+    a("--mismatch", type=number, default=None,
+      help="controllers' masses and inertias = robot's x this (default 1.3; not with --model)")
+    a("--model", metavar="FILE", help="the controllers' model as a robot file (e.g. identify's robot.toml), "
+      "in place of the robot x --mismatch")
     a("--no-disturbance", action="store_true", help="switch the joint disturbance off")
     a("--disturbance-scale", type=number, default=None,
       help="amplitude of [sin 20t, cos 20t, sin 20t] N m (default: the robot's, 1 for the paper's)")

@@ -54,7 +54,8 @@ def add_parser(sub):
       "the same working plane)")
     a("--lift", type=number, default=0.025, metavar="M", help="height the path clears at both ends, m (default "
       "0.025)")
-    a("--payload", type=number, default=0.0, metavar="KG", help="mass carried by the platform, kg (default 0)")
+    a("--payload", type=number, default=None, metavar="KG",
+      help="mass carried by the platform, kg (default the robot's: 0 for the presets)")
     a("--torque-limit", type=number, metavar="NM", help="joint torque limit, N m (default the robot's: 400 for "
       "the industrial; an estimated 40 for the paper's robot, which has none)")
     a("--speed-limit", type=number, metavar="RAD_S", help="joint rate limit, rad/s (default none)")
@@ -63,6 +64,8 @@ def add_parser(sub):
       help="optimal: minimum time by IPOPT on the compiled model (default); polynomial or cycloidal: the path "
            "time-scaled by that law, shortest duration by bisection")
     a("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP)
+    a("--model", metavar="FILE", help="plan on this robot file instead (what the controllers believe, e.g. "
+      "identify's robot.toml); the pick and place defaults stay --robot's")
     a("--out", required=True, metavar="DIR", help="plan folder")
     a("--force", action="store_true", help="replace a plan already in --out (only files deltactl wrote)")
     a("--report", action="store_true", help="also write --out/report.html")
@@ -75,7 +78,7 @@ def _refuse_other_kind(dest):
             raise InvalidInput(f"{dest} holds the results of `deltactl {command}`; choose another --out")
 
 
-def _summary(plan, dest):
+def _summary(plan, dest, args):
     """The lines printed after a plan is written."""
     rec, task = plan.record(), plan.task
     lines = [f"plan: {plan.method}, {task.robot} robot, {task.payload:g} kg: cycle {plan.cycle_time_s:.3f} s, "
@@ -92,12 +95,23 @@ def _summary(plan, dest):
     lines.append(f"verified: open-loop replay within {max(rep['leg_max_error_m']):.2g} m per leg, "
                  f"{rep['cycle_max_error_m']:.2g} m over the cycle; torque margin "
                  f"{100 * v['margins']['torque_Nm']:.2f} %; lift clearance kept at all {v['samples']} samples")
-    params = [f"--robot-param payload={task.payload:g}"] if task.payload else []
+    params = [f"--robot-param payload={task.payload:g}"] if args.payload is not None else []
     if task.limits.torque != robot_preset(task.robot_file or task.robot).params.torque_limit:
         params.append(f"--robot-param torque_limit={task.limits.torque:g}")
-    lines.append(" ".join(["track it: deltactl simulate --robot", task.robot_file or task.robot, *params, "--trajectory",
+    model = ["--model", args.model] if args.model else []
+    lines.append(" ".join(["track it: deltactl simulate --robot", args.robot, *model, *params, "--trajectory",
                            str(dest / "trajectory.csv"), f"--duration {plan.cycle_time_s:.3f} --controller nnsmc"]))
     return lines
+
+
+def _planned_robot(args):
+    """The robot the plan is made for: ``--robot``'s preset, with ``--model``'s parameters if given."""
+    import dataclasses
+
+    pre = robot_preset(args.robot)
+    if args.model is None:
+        return pre
+    return dataclasses.replace(pre, params=robot_preset(args.model).params, file=args.model)
 
 
 def run(args, stdout, stderr):
@@ -106,7 +120,7 @@ def run(args, stdout, stderr):
     from deltactl.planning import make_task, plan_cycle
     from deltactl.planning.output import PLAN_LAYOUT, write_plan_files
 
-    task = make_task(robot_preset(args.robot), pick=args.pick, place=args.place, lift=args.lift, payload=args.payload,
+    task = make_task(_planned_robot(args), pick=args.pick, place=args.place, lift=args.lift, payload=args.payload,
                      torque_limit=args.torque_limit, speed_limit=args.speed_limit, jerk_limit=args.jerk_limit)
     staged = StagedFolder(Path(args.out), PLAN_LAYOUT)
     _refuse_other_kind(staged.dest)
@@ -115,7 +129,7 @@ def run(args, stdout, stderr):
     with staged:
         write_plan_files(staged.path, plan)
         staged.commit()
-    for line in _summary(plan, staged.dest):
+    for line in _summary(plan, staged.dest, args):
         print(line, file=stdout)
     if args.report:
         from deltactl.visual.report import write_report

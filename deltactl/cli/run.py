@@ -88,7 +88,7 @@ def _setup(args, names):
     pre = robot_preset(args.robot)
     ctrls = {n: make_controller(n, _gains(args, n, pre.gains.get(n, {}))) for n in names}
     params = robot_params(args.robot_param, base=pre.params)
-    model = pre.model_params(params, args.mismatch)
+    model = controllers_model(args, pre, params)
     traj = pre.trajectory
     if args.trajectory:
         from deltactl.simulation.trajectory_csv import CsvTrajectory
@@ -104,6 +104,19 @@ def _setup(args, names):
     return horizon, ctrls, model, dist, sensing
 
 
+def controllers_model(args, pre, params):
+    """The controllers' model: ``--model``'s robot file, or the preset's model of ``params`` x ``--mismatch``.
+
+    Leaves ``args.mismatch`` as recorded: the factor used, or None with ``--model``.
+    """
+    if args.model is None:
+        args.mismatch = 1.3 if args.mismatch is None else args.mismatch
+        return pre.model_params(params, args.mismatch)
+    if args.mismatch is not None:
+        raise InvalidInput("--model gives the controllers' model: leave out --mismatch")
+    return robot_preset(args.model).params
+
+
 def provenance(robot):
     """What every ``metrics.json`` records of the code that made it."""
     man = robot.library.manifest
@@ -111,7 +124,7 @@ def provenance(robot):
             "casadi_version": man["casadi_version"], "c_sha256": robot.library.c_sha256}
 
 
-def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None):
+def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None, model_file=None):
     """Run one controller into ``folder`` (streamed; its figure by ``figures``); return its result."""
     from deltactl.simulation.runner import run_horizon
 
@@ -124,6 +137,8 @@ def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, f
     finally:
         writer.close()
     res.options["mismatch"] = mismatch
+    if mismatch is None:
+        res.options["model"] = model_file
     write_run_files(folder, res, prov, figures)
     return res
 
@@ -168,7 +183,7 @@ def run(args, stdout, stderr):
                 current = name
                 folder = staged.path / name if compare else staged.path
                 results[name] = res = _run_one(horizon, ctrls[name], model, dist, folder, prov, args.mismatch,
-                                               sensing, figures)
+                                               sensing, figures, args.model)
                 say(_line(name, res, staged.dest / name if compare else staged.dest))
             if compare:
                 current = "the comparison files"

@@ -107,7 +107,7 @@ def _limit(value, name, default=math.inf):
     return default if value is None else positive(value, name)
 
 
-def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=0.0, torque_limit=None,
+def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=None, torque_limit=None,
               speed_limit=None, jerk_limit=None):
     """The task, validated (values only: :func:`check_task` checks it against the robot).
 
@@ -119,8 +119,8 @@ def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=
         m; default the standard cycle on the robot's working plane.
     lift : float
         m, > 0.
-    payload : float
-        kg, >= 0.
+    payload : float, optional
+        kg, >= 0; default the robot's own (0 for the presets).
     torque_limit : float, optional
         N m; default the robot's own (the paper's robot: the estimate :data:`PAPER_TORQUE_LIMIT`).
     speed_limit, jerk_limit : float, optional
@@ -133,6 +133,7 @@ def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=
     """
     pre = robot if isinstance(robot, Preset) else preset(robot)
     robot = pre.name
+    payload = pre.params.payload if payload is None else payload
     lift, payload = positive(lift, "lift"), nonnegative(payload, "payload")
     z = WORKING_HEIGHT[robot]
     pick = np.array([-STANDARD_ACROSS / 2, 0.0, z]) if pick is None else finite_vector3(pick, "pick")
