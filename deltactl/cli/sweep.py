@@ -23,6 +23,8 @@ def add_command(sub):
     a("--controllers", default="ctc,smc,nnsmc", help="comma-separated (default ctc,smc,nnsmc)")
     a("--mass-mismatch", default="0.7:1.3", metavar="LO:HI",
       help="range of each model factor of m1, m2, mP, I1, I2 (default 0.7:1.3)")
+    a("--model", metavar="FILE", help="the controllers' model as a robot file, fixed for every sample; the "
+      "--mass-mismatch factors then multiply the robot's masses and inertias instead")
     a("--disturbance-scale", default="0:2", metavar="LO:HI",
       help="range of the scale of [sin 20t, cos 20t, sin 20t] N m (default 0:2)")
     a("--payload", default="0:0.5", metavar="LO:HI",
@@ -90,6 +92,11 @@ def run(args, stdout=None, stderr=None):
     from deltactl.sweep import parse_range, run_sweep
 
     stdout, stderr = stdout or sys.stdout, stderr or sys.stderr
+    model = None
+    if args.model is not None:
+        from deltactl.cli.options import robot_preset
+
+        model = robot_preset(args.model).params
     try:
         ranges = dict(
             mass_mismatch=parse_range(args.mass_mismatch, "--mass-mismatch", 0.0, strict=True),
@@ -104,7 +111,7 @@ def run(args, stdout=None, stderr=None):
                           scheduler=args.scheduler, duration=args.duration, h=args.h,
                           batch_size=args.batch_size, workers=args.workers,
                           timeouts=args.scheduler_timeout, progress=not args.no_progress, mode=args.mode,
-                          control_rate=args.control_rate, **ranges)
+                          control_rate=args.control_rate, model=model, **ranges)
     except KeyboardInterrupt:
         print(f"deltactl: interrupted; finished batches are kept in {Path(args.out) / 'samples.csv'}; "
               "rerun the same command to resume", file=stderr)

@@ -16,6 +16,7 @@ import numpy as np
 from deltactl.contract import METRIC_KEYS, MISMATCH_SCALED
 from deltactl.control.controllers import make_controller
 from deltactl.errors import GeneratedCodeError
+from deltactl.model.params import Params
 from deltactl.simulation.runner import run_horizon
 
 __all__ = ["DRAW_COLUMNS", "REAL_RANGES", "draw_sample", "sample_params", "sample_sensing", "run_batch", "batches",
@@ -72,7 +73,7 @@ def draw_sample(seed, index, mass_mismatch=(0.7, 1.3), disturbance_scale=(0.0, 2
     return draws
 
 
-def sample_params(base, draws):
+def sample_params(base, draws, model=None):
     """The controllers' model and the robot of one sample.
 
     Parameters
@@ -81,6 +82,9 @@ def sample_params(base, draws):
         The paper's robot.
     draws : dict
         As returned by :func:`draw_sample`.
+    model : Params, optional
+        A fixed controllers' model (``--model``): then the five factors multiply the robot's
+        masses and inertias instead, a population of robots around ``base`` under one model.
 
     Returns
     -------
@@ -89,7 +93,11 @@ def sample_params(base, draws):
         robot (``base`` with the payload, Coulomb friction and rotor inertia drawn, all
         unknown to the controllers).
     """
-    model = dataclasses.replace(base, **{n: getattr(base, n) * draws[f"factor_{n}"] for n in MISMATCH_SCALED})
+    scaled = dataclasses.replace(base, **{n: getattr(base, n) * draws[f"factor_{n}"] for n in MISMATCH_SCALED})
+    if model is None:
+        model = scaled
+    else:
+        base = scaled
     robot = dataclasses.replace(base, payload=draws["payload_kg"], coulomb_friction=draws["coulomb_friction_Nm"],
                                 rotor_inertia=draws["rotor_inertia_kgm2"])
     return model, robot
@@ -177,11 +185,13 @@ def run_batch(config, indices):
             f"this worker's compiled model (source hash {str(have)[:12]}) is not the one the sweep was "
             f"started with ({want[:12]}); install the same deltactl on every worker")
     ctrls = [make_controller(name) for name in config["controllers"]]
+    fixed = None if config.get("model") is None else Params(**{k: math.inf if v is None else v
+                                                             for k, v in config["model"].items()})
     rows = []
     for i in indices:
         d = draw_sample(config["seed"], i, config["mass_mismatch"], config["disturbance_scale"], config["payload"],
                         *(config.get(k, (0.0, 0.0)) for k in REAL_RANGES))
-        model, plant = sample_params(robot.params, d)
+        model, plant = sample_params(robot.params, d, fixed)
         sensing = sample_sensing(config["seed"], i, d)
         for ctrl in ctrls:
             res = run_horizon(plan, ctrl, model, disturbance=d["disturbance_scale"], params=plant, sensing=sensing)

@@ -1,12 +1,15 @@
 """``run_sweep``: check the options and the folder, run the batches still to run, write the summary."""
 
 import contextlib
+import math
 import sys
 import time
 from pathlib import Path
 
+from deltactl.contract import SHARED
 from deltactl.control.controllers import make_controller
 from deltactl.errors import InvalidInput, SchedulerError
+from deltactl.model.params import Params
 from deltactl.sweep import execution, store
 from deltactl.sweep.draws import REAL_RANGES, batches, horizon_for
 from deltactl.sweep.options import parse_controllers, parse_range, parse_scheduler, seconds
@@ -124,7 +127,7 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
               disturbance_scale=(0.0, 2.0), payload=(0.0, 0.5), seed=0, scheduler=None, duration=2.0,
               h=1e-4, batch_size=None, workers=None, progress=True, max_batches=None, timeouts=None,
               coulomb_friction=(0.0, 0.0), rotor_inertia=(0.0, 0.0), noise=(0.0, 0.0), mode="continuous",
-              control_rate=1000.0):
+              control_rate=1000.0, model=None):
     """Run (or resume) a Monte-Carlo sweep into the folder ``out``; return its summary.
 
     Parameters
@@ -138,7 +141,11 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
     controllers : str or sequence of str
         Names from ``ctc``, ``smc``, ``nnsmc`` (a string separates them by commas).
     mass_mismatch : (lo, hi) or "lo:hi"
-        Range of the model factors of m1, m2, mP, I1, I2 (dimensionless, > 0).
+        Range of the model factors of m1, m2, mP, I1, I2 (dimensionless, > 0); with ``model``, of the
+        robot's factors.
+    model : Params, optional
+        The controllers' model, fixed (``--model``; recorded in ``sweep.json`` as ``model``,
+        ``null`` for an infinite limit): the factors then draw robots around the paper's.
     disturbance_scale : (lo, hi) or "lo:hi"
         Range of the scale of the joint disturbance ``[sin 20t, cos 20t, sin 20t]``
         N m (dimensionless, >= 0).
@@ -196,6 +203,14 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
                    dict(coulomb_friction=coulomb_friction, rotor_inertia=rotor_inertia, noise=noise), mode,
                    control_rate)
     config, record = _record(opt)
+    if model is not None:
+        if not isinstance(model, Params):
+            raise InvalidInput("model must be a deltactl.Params (the controllers' model)")
+        differ = [n for n in SHARED if getattr(model, n) != getattr(Params.paper(), n)]
+        if differ:
+            raise InvalidInput(f"the sweep's robots are the paper's: the model must share their geometry, gravity "
+                               f"and drive; its {', '.join(differ)} differ")
+        config["model"] = record["model"] = {k: (v if math.isfinite(v) else None) for k, v in model.as_dict().items()}
     out = Path(out)
     done, new, run_s = _run(out, opt, config, record, progress)
     complete = len(done) == opt["samples"]

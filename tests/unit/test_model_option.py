@@ -52,3 +52,35 @@ def test_plan_plans_on_the_model(model_file):
     task = make_task(_planned_robot(args))
     assert task.params == dataclasses.replace(Params.industrial(), mP=3.5, coulomb_friction=5.0)
     assert task.pick[2] == 1.1 and task.robot_file == str(model_file)
+
+
+def test_sweep_with_a_model_keeps_it_and_varies_the_robot(model_file, tmp_path, capsys):
+    """--model in sweep: every run's controllers' model is the file's; the factors draw the robot."""
+    from deltactl import sweep
+    from deltactl.simulation.runner import run_horizon
+    from deltactl.control.controllers import make_controller
+    from deltactl.sweep import draws
+
+    model_file.write_text("mP = 0.35\ncoulomb_friction = 0.1\n")  # the paper's robot, as the sweep's
+    model = Params.from_toml(model_file)
+    config = dict(controllers=["ctc"], mass_mismatch=[0.7, 1.3], disturbance_scale=[0.0, 2.0],
+                  payload=[0.0, 0.5], seed=5, duration=0.05, h=1e-4,
+                  model={k: (None if v == float("inf") else v) for k, v in model.as_dict().items()})
+    (row,) = sweep.run_batch(config, [3])
+    d = sweep.draw_sample(5, 3, (0.7, 1.3), (0.0, 2.0), (0.0, 0.5))
+    robot, horizon = draws.horizon_for(0.05, 1e-4)
+    got_model, plant = draws.sample_params(robot.params, d, model)
+    assert got_model == model and plant.m1 == robot.params.m1 * d["factor_m1"] and plant.payload == d["payload_kg"]
+    res = run_horizon(horizon, make_controller("ctc"), model, disturbance=d["disturbance_scale"], params=plant)
+    got = dict(zip(sweep.CSV_COLUMNS, row))
+    assert got["rms_joint_error_rad"] == res.metrics["rms_joint_error_rad"]
+    (plain,) = sweep.run_batch({k: v for k, v in config.items() if k != "model"}, [3])
+    assert dict(zip(sweep.CSV_COLUMNS, plain))["rms_joint_error_rad"] != got["rms_joint_error_rad"]
+    out = tmp_path / "sw"
+    assert main(["sweep", "--samples", "2", "--controllers", "ctc", "--duration", "0.02", "--scheduler",
+                 "serial", "--model", str(model_file), "--out", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "sweep.json").read_text())["model"]["mP"] == 0.35
+    model_file.write_text('preset = "industrial"\n')
+    rc = main(["sweep", "--samples", "2", "--scheduler", "serial", "--model", str(model_file), "--out",
+               str(tmp_path / "sw2")])
+    assert rc == 2 and "geometry" in capsys.readouterr().err
