@@ -63,7 +63,7 @@ def cycle_rows():
     rows, plans = [], {}
     for robot in ROBOTS:
         for payload in PAYLOADS:
-            task = make_task(robot, payload=payload)
+            task = make_task(robot, payload=payload, torque_margin=0.0)  # minimum time: the limit itself
             got = {m: plan_cycle(task, m) for m in METHODS}
             plans[robot, payload] = got
             opt = got["optimal"]
@@ -86,7 +86,8 @@ def speed_limit_rows(plans):
     rows = []
     for payload in PAYLOADS:
         free = plans["industrial", payload]["optimal"]
-        plan = plan_cycle(make_task("industrial", payload=payload, speed_limit=MOTOR_SPEED_LIMIT), "optimal")
+        plan = plan_cycle(make_task("industrial", payload=payload, speed_limit=MOTOR_SPEED_LIMIT, torque_margin=0.0),
+                          "optimal")
         peak = [max(p.verification["peaks"]["speed_rad_s"]) for p in (free, plan)]
         rows.append([f"{payload:g}", f"{free.cycle_time_s:.3f} s ({peak[0]:.2f})", f"{plan.cycle_time_s:.3f} s "
                      f"({peak[1]:.2f})", f"{plan.picks_per_minute:.0f}", f"{plan.solver['iterations']}",
@@ -121,8 +122,7 @@ def track(plan, csv, controller, mode, sensed=False, **gains):
     ctrl = make_controller(controller, {**pre.gains.get(controller, {}), **gains})
     res = run_horizon(sim, ctrl, pre.model_params(params, 1.3), disturbance=pre.disturbance_scale,
                    sensing=real_sensing(params) if sensed else None)
-    k = int(round(plan.cycle.starts[1] * 1000))
-    return res, float(np.linalg.norm(res.x[k] - plan.task.place))
+    return res, res.metrics["place_error_m"]
 
 
 def tracking_rows(plans):
@@ -131,29 +131,34 @@ def tracking_rows(plans):
     rows, windup = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for robot in ROBOTS:
-            got = plans[robot, TRACKING_PAYLOAD]
-            for method in ("optimal", got["optimal"].best_baseline):
+            fastest = plans[robot, TRACKING_PAYLOAD]["optimal"].cycle_time_s  # minimum time, no margin
+            task = make_task(robot, payload=TRACKING_PAYLOAD)  # the default torque margin
+            got = {"optimal": plan_cycle(task, "optimal")}
+            got[got["optimal"].best_baseline] = plan_cycle(task, got["optimal"].best_baseline)
+            for method in got:
                 folder = Path(tmp) / f"{robot}-{method}"
                 folder.mkdir()
                 write_plan_files(folder, got[method])
+                cycle = f"{method} ({got[method].cycle_time_s:.3f} s, {100 * fastest / got[method].cycle_time_s:.0f} %)"
                 for c in CONTROLLERS:
                     for mode, sensed, name in MODES:
                         res, miss = track(got[method], folder / "trajectory.csv", c, mode, sensed)
                         m = res.metrics
-                        rows.append([robot, f"{method} ({got[method].cycle_time_s:.3f} s)", label(c), name,
+                        rows.append([robot, cycle, label(c), name,
                                      f"{1e3 * m['rms_platform_error_m']:.3g}", f"{1e3 * m['max_platform_error_m']:.3g}",
-                                     f"{1e3 * miss:.3g}", f"{m['max_abs_commanded_torque_Nm']:.4g}",
+                                     f"{1e3 * miss:.3g}", f"{1e3 * m['pick_error_m']:.3g}",
+                                     f"{m['max_abs_commanded_torque_Nm']:.4g}",
                                      f"{m['saturated_fraction']:.2f}", "yes" if res.complete else "no"])
                         print(" | ".join(rows[-1]), flush=True)
                         if c == "actc":
                             plain, _ = track(got[method], folder / "trajectory.csv", c, mode, sensed,
                                              adapt_limit=math.inf)
                             windup.append([*rows[-1][:2], name, *_windup_cells(res, plain, got[method].task.params)])
-    head = ["robot", "cycle", "controller", "mode", "rms platform error (mm)", "peak (mm)", "miss at place (mm)",
-            "max commanded torque (N m)", "saturated fraction", "complete"]
+    head = ["robot", "cycle (rate: % of minimum time)", "controller", "mode", "rms platform error (mm)", "peak (mm)",
+            "place_error_m (mm)", "pick_error_m (mm)", "max commanded torque (N m)", "saturated fraction", "complete"]
     windup_head = ["robot", "cycle", "mode", "rms platform error (mm): held / plain",
                    "max commanded torque (N m): held / plain", "m2 estimate at the end (kg): held / plain (robot)"]
-    return _table(head, rows, right=range(4, 9)), _table(windup_head, windup, right=range(3, 6))
+    return _table(head, rows, right=range(4, 10)), _table(windup_head, windup, right=range(3, 6))
 
 
 def _windup_cells(held, plain, params):

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from deltactl.cli.options import ROBOT_HELP, number, robot_preset
 from deltactl.errors import InvalidInput
+from deltactl.planning.task import DEFAULT_TORQUE_MARGIN
 
 __all__ = ["COMMANDS", "add_parser", "run"]
 
@@ -58,6 +59,9 @@ def add_parser(sub):
       help="mass carried by the platform, kg (default the robot's: 0 for the presets)")
     a("--torque-limit", type=number, metavar="NM", help="joint torque limit, N m (default the robot's: 400 for "
       "the industrial; an estimated 40 for the paper's robot, which has none)")
+    a("--torque-margin", type=number, default=DEFAULT_TORQUE_MARGIN, metavar="F",
+      help=f"fraction of the torque limit kept free for the controller's feedback, 0 <= F < 1 (default "
+           f"{DEFAULT_TORQUE_MARGIN:g}: about 89 %% of the minimum-time rate on the standard cycle; 0: minimum time)")
     a("--speed-limit", type=number, metavar="RAD_S", help="joint rate limit, rad/s (default none)")
     a("--jerk-limit", type=number, metavar="RAD_S3", help="joint jerk limit, rad/s^3 (default none)")
     a("--method", choices=METHODS, default="optimal",
@@ -93,11 +97,12 @@ def _summary(plan, dest, args):
     v = plan.verification
     rep = v["replay"]
     lines.append(f"verified: open-loop replay within {max(rep['leg_max_error_m']):.2g} m per leg, "
-                 f"{rep['cycle_max_error_m']:.2g} m over the cycle; torque margin "
-                 f"{100 * v['margins']['torque_Nm']:.2f} %; lift clearance kept at all {v['samples']} samples")
+                 f"{rep['cycle_max_error_m']:.2g} m over the cycle; torques within {task.limits.torque:.4g} N m "
+                 f"({100 * task.torque_margin:g} % of the {task.params.torque_limit:g} N m limit kept free; peak "
+                 f"{100 * v['margins']['torque_Nm']:.2f} % below); lift clearance kept at all {v['samples']} samples")
     params = [f"--robot-param payload={task.payload:g}"] if args.payload is not None else []
-    if task.limits.torque != robot_preset(task.robot_file or task.robot).params.torque_limit:
-        params.append(f"--robot-param torque_limit={task.limits.torque:g}")
+    if task.params.torque_limit != robot_preset(args.robot).params.torque_limit:
+        params.append(f"--robot-param torque_limit={task.params.torque_limit:g}")
     model = ["--model", args.model] if args.model else []
     lines.append(" ".join(["track it: deltactl simulate --robot", args.robot, *model, *params, "--trajectory",
                            str(dest / "trajectory.csv"), f"--duration {plan.cycle_time_s:.3f} --controller nnsmc"]))
@@ -121,7 +126,8 @@ def run(args, stdout, stderr):
     from deltactl.planning.output import PLAN_LAYOUT, write_plan_files
 
     task = make_task(_planned_robot(args), pick=args.pick, place=args.place, lift=args.lift, payload=args.payload,
-                     torque_limit=args.torque_limit, speed_limit=args.speed_limit, jerk_limit=args.jerk_limit)
+                     torque_limit=args.torque_limit, speed_limit=args.speed_limit, jerk_limit=args.jerk_limit,
+                     torque_margin=args.torque_margin)
     staged = StagedFolder(Path(args.out), PLAN_LAYOUT)
     _refuse_other_kind(staged.dest)
     staged.check(args.force)  # before any work: nothing of a refused plan is computed or written

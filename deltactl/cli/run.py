@@ -126,12 +126,13 @@ def provenance(robot):
 
 def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None, model_file=None):
     """Run one controller into ``folder`` (streamed; its figure by ``figures``); return its result."""
-    from deltactl.simulation.runner import run_horizon
+    from deltactl.simulation.runner import checkpoints, run_horizon
 
     folder.mkdir(exist_ok=True)
     params = horizon.robot.params
     writer = RunWriter(folder, horizon.n_out + 1, params.torque_limit,
-                       commanded=np.isfinite(params.torque_limit) or bool(sensing and sensing.delay))
+                       commanded=np.isfinite(params.torque_limit) or bool(sensing and sensing.delay),
+                       checkpoints=checkpoints(horizon))
     try:
         res = run_horizon(horizon, ctrl, model, disturbance=dist, sink=writer, sensing=sensing)
     finally:

@@ -80,7 +80,8 @@ class CyclePlan:
         v, t = self.verification, self.task
         best = self.best_baseline
         rec = {"cycle_time_s": self.cycle_time_s, "picks_per_minute": self.picks_per_minute, "method": self.method,
-               "torque_limit_Nm": t.limits.torque, "payload_kg": t.payload,
+               "torque_limit_Nm": t.params.torque_limit, "torque_margin": t.torque_margin,
+               "planned_torque_limit_Nm": t.limits.torque, "payload_kg": t.payload,
                "peak_torque_Nm": v["peaks"]["torque_Nm"], "peak_speed_rad_s": v["peaks"]["speed_rad_s"],
                "peak_jerk_rad_s3": v["peaks"]["jerk_rad_s3"], "robot": t.robot,
                "torque_limit_source": t.torque_limit_source, "speed_limit_rad_s": t.limits.describe()["speed"],

@@ -24,7 +24,8 @@ from deltactl.simulation.presets import Preset, preset
 from deltactl.validation import finite_vector3, nonnegative, positive
 
 __all__ = ["Limits", "Task", "make_task", "check_task", "WORKING_HEIGHT", "STANDARD_ACROSS", "STANDARD_LIFT",
-           "PAPER_TORQUE_LIMIT", "SINGULARITY_THRESHOLD", "PATH_SAMPLES", "PLANNING_FRACTION"]
+           "PAPER_TORQUE_LIMIT", "SINGULARITY_THRESHOLD", "PATH_SAMPLES", "PLANNING_FRACTION",
+           "DEFAULT_TORQUE_MARGIN"]
 
 #: The working plane of each robot (m below the base): the plane of its preset's task (a circle).
 WORKING_HEIGHT = {"paper": 0.7, "industrial": 1.1}
@@ -40,6 +41,13 @@ PATH_SAMPLES = 5000
 #: Every method plans to this fraction of each limit, so that the motion between the instants the planner
 #: checks (and its solver's tolerances) stays within the limit; every plan is then verified at the limit itself.
 PLANNING_FRACTION = 1 - 1e-3
+#: The fraction of the torque limit a plan leaves free for feedback (``--torque-margin``).  A plan at the
+#: limit leaves the controller nothing to correct with: every controller tracking one saturates
+#: (docs/planning.md).  0.2 keeps 80 N m of the industrial robot's 400 N m free, which covers the torque of
+#: a 20 % error in masses and inertias on the inertial part, and costs about 1 - sqrt(0.8) = 11 % of the
+#: rate where the torque is inertial (the cycle time scales as 1/sqrt(torque)): the default plan keeps
+#: about 89 % of the minimum-time rate (docs/planning.md).
+DEFAULT_TORQUE_MARGIN = 0.2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,6 +82,9 @@ class Task:
         Where the torque limit comes from: the preset, the paper-robot estimate, or the user.
     robot_file : str or None
         The robot file the robot was read from, if any.
+    torque_margin : float
+        The fraction of the robot's torque limit (``params.torque_limit``) kept free: the plan's
+        torques stay within ``limits.torque = (1 - torque_margin) * params.torque_limit``.
     """
 
     robot: str
@@ -84,6 +95,7 @@ class Task:
     limits: Limits
     torque_limit_source: str
     robot_file: str | None = None
+    torque_margin: float = 0.0
 
     @property
     def payload(self):
@@ -100,7 +112,7 @@ class Task:
         """JSON-ready."""
         return {"robot": self.robot, "pick_m": self.pick.tolist(), "place_m": self.place.tolist(),
                 "lift_m": self.lift, "payload_kg": self.payload, "limits": self.limits.describe(),
-                "torque_limit_source": self.torque_limit_source}
+                "torque_limit_source": self.torque_limit_source, "torque_margin": self.torque_margin}
 
 
 def _limit(value, name, default=math.inf):
@@ -108,7 +120,7 @@ def _limit(value, name, default=math.inf):
 
 
 def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=None, torque_limit=None,
-              speed_limit=None, jerk_limit=None):
+              speed_limit=None, jerk_limit=None, torque_margin=DEFAULT_TORQUE_MARGIN):
     """The task, validated (values only: :func:`check_task` checks it against the robot).
 
     Parameters
@@ -125,6 +137,9 @@ def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=
         N m; default the robot's own (the paper's robot: the estimate :data:`PAPER_TORQUE_LIMIT`).
     speed_limit, jerk_limit : float, optional
         rad/s and rad/s^3; default none.
+    torque_margin : float
+        Fraction of the torque limit kept free for feedback, 0 <= F < 1 (default
+        :data:`DEFAULT_TORQUE_MARGIN`; 0: the minimum-time plan at the limit).
 
     Raises
     ------
@@ -145,9 +160,12 @@ def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=
     else:
         source, limit = "estimate: 8.23 x the peak torque of the paper's task (deltactl.planning.task)", \
             PAPER_TORQUE_LIMIT
-    limits = Limits(limit, _limit(speed_limit, "speed limit"), _limit(jerk_limit, "jerk limit"))
+    margin = nonnegative(torque_margin, "torque margin")
+    if margin >= 1:
+        raise InvalidInput(f"torque margin={torque_margin!r} must be below 1 (a fraction of the torque limit)")
+    limits = Limits((1 - margin) * limit, _limit(speed_limit, "speed limit"), _limit(jerk_limit, "jerk limit"))
     params = dataclasses.replace(pre.params, payload=payload, torque_limit=limit)
-    return Task(robot, params, pick, place, lift, limits, source, pre.file)
+    return Task(robot, params, pick, place, lift, limits, source, pre.file, margin)
 
 
 def _where(x):
@@ -190,7 +208,11 @@ def check_task(robot, task):
     hold = np.max(np.abs(torques(robot, theta, zero, zero)), axis=1)
     k = int(np.argmax(hold))
     if hold[k] >= task.limits.torque:
-        raise InvalidInput(f"a torque limit of {task.limits.torque:g} N m cannot hold the platform with "
-                           f"{task.payload:g} kg of payload at rest at {_where(x[k])} (it needs {hold[k]:.3g} N m): "
-                           "raise --torque-limit or lower --payload")
+        what = f"a torque limit of {task.limits.torque:g} N m"
+        if task.torque_margin:
+            what = (f"the torque limit less its margin ({task.params.torque_limit:g} N m less "
+                    f"{100 * task.torque_margin:g} %: {task.limits.torque:.4g} N m)")
+        raise InvalidInput(f"{what} cannot hold the platform with {task.payload:g} kg of payload at rest at "
+                           f"{_where(x[k])} (it needs {hold[k]:.3g} N m): raise --torque-limit"
+                           + (", lower --torque-margin" if task.torque_margin else "") + " or lower --payload")
     return path

@@ -3,6 +3,15 @@
 :class:`MetricsAccumulator` takes the output samples in consecutive batches, so a
 run streamed to disk chunk by chunk gets the same metrics as one held in memory
 (to rounding: sums over batches are added in batch order).
+
+A run that tracks a plan (:attr:`CsvTrajectory.checkpoints
+<deltactl.simulation.trajectory_csv.CsvTrajectory>` of a plan's ``trajectory.csv``) adds a
+metric per checkpoint, ``place_error_m`` and ``pick_error_m``: the platform's distance from
+the place (pick) point at the planned arrival there, computed as the norm of the platform
+error ``x - x_d`` at that instant (the plan's ``x_d`` is the point there, to the fit's
+1e-10 m), linearly interpolated between the two output samples around it; None if the run
+ends before it.  The error varies slowly, so the interpolation is far finer than
+interpolating ``x`` itself, which accelerates hard into the arrival.
 """
 
 import math
@@ -17,19 +26,24 @@ __all__ = ["METRIC_KEYS", "MetricsAccumulator", "compute_metrics"]
 class MetricsAccumulator:
     """Running sums and maxima of the metrics over batches of output samples."""
 
-    def __init__(self, limit=math.inf):
+    def __init__(self, limit=math.inf, checkpoints=()):
         self.samples, self.limit = 0, float(limit)
+        self._checks = {name: float(t) for name, t in dict(checkpoints).items()}
+        self._found, self._last = {}, None
         self._e2 = self._ex2 = 0.0
         self._e_max = self._ex_max = self._u_max = self._cmd_max = 0.0
         self._tv = 0.0
         self._saturated = 0
         self._u_last = None
 
-    def add(self, theta, theta_d, x, x_d, u, u_cmd=None):
-        """Add a batch of samples (arrays of shape (N, 3)); ``u`` applied, ``u_cmd`` requested (default ``u``)."""
+    def add(self, theta, theta_d, x, x_d, u, u_cmd=None, t=None):
+        """Add a batch of samples (arrays of shape (N, 3)); ``u`` applied, ``u_cmd`` requested (default ``u``);
+        ``t`` (N,), s, their times (needed for the checkpoints)."""
         u = np.asarray(u, float)
         if not len(u):
             return
+        if self._checks and t is not None:
+            self._checkpoints(np.asarray(t, float), np.asarray(x, float) - np.asarray(x_d, float))
         u_cmd = u if u_cmd is None else np.asarray(u_cmd, float)
         self._cmd_max = max(self._cmd_max, float(np.max(np.abs(u_cmd))))
         self._saturated += int(np.count_nonzero(np.any(np.abs(u_cmd) > self.limit, axis=1)))
@@ -44,6 +58,15 @@ class MetricsAccumulator:
         self._tv += float(np.sum(np.abs(np.diff(uu, axis=0))))
         self._u_last = u[-1:].copy()
         self.samples += len(u)
+
+    def _checkpoints(self, t, e):
+        """The error's norm at each checkpoint inside this batch (or between it and the previous one)."""
+        if self._last is not None:
+            t, e = np.concatenate([self._last[0], t]), np.vstack([self._last[1], e])
+        for name, tc in self._checks.items():
+            if name not in self._found and t[0] <= tc <= t[-1]:
+                self._found[name] = float(np.linalg.norm([np.interp(tc, t, e[:, i]) for i in range(3)]))
+        self._last = (t[-1:], e[-1:])
 
     def result(self, wall_time_s):
         """The metrics dict (:data:`METRIC_KEYS`); every tracking metric is NaN without samples."""
@@ -62,6 +85,7 @@ class MetricsAccumulator:
         out["wall_time_s"] = float(wall_time_s)
         out["max_abs_commanded_torque_Nm"] = self._cmd_max if n else math.nan
         out["saturated_fraction"] = self._saturated / n if n else math.nan
+        out.update({name: self._found.get(name) for name in self._checks})
         return out
 
 

@@ -83,8 +83,8 @@ SAMPLE_FIELDS = ("t", "theta", "dtheta", "theta_d", "x", "x_d", "u", "u_cmd")
 class Collector:
     """A sink that keeps every sample and builds the :class:`SimulationResult`."""
 
-    def __init__(self, limit=np.inf):
-        self._parts, self.limit = [], limit
+    def __init__(self, limit=np.inf, checkpoints=()):
+        self._parts, self.limit, self.checkpoints = [], limit, checkpoints
 
     def add(self, *cols):
         """Take a batch of consecutive samples (the columns of :data:`SAMPLE_FIELDS`)."""
@@ -96,11 +96,16 @@ class Collector:
                 for i in range(len(SAMPLE_FIELDS))]
         if not self._parts:
             cols[0] = np.empty(0)
-        acc = MetricsAccumulator(self.limit)
-        acc.add(cols[1], cols[3], cols[4], cols[5], cols[6], cols[7])
+        acc = MetricsAccumulator(self.limit, self.checkpoints)
+        acc.add(cols[1], cols[3], cols[4], cols[5], cols[6], cols[7], t=cols[0])
         *fields, u_cmd = cols
         return SimulationResult(*fields, metrics=acc.result(wall), complete=complete, diverged_at=diverged_at,
                                 message=message, options=options, u_cmd=u_cmd)
+
+
+def checkpoints(horizon):
+    """``{metric: time}`` of the horizon's trajectory (a plan's arrivals), or empty."""
+    return dict(getattr(horizon.trajectory, "checkpoints", None) or {})
 
 
 def _check_params(horizon, model_params, params):
@@ -220,7 +225,7 @@ def run_horizon(horizon, controller, model_params, disturbance=True, params=None
     func, scale = horizon.disturbance_spec(disturbance)
     inputs = _inputs(horizon, ctrl, params, model_params, sensing)
     ctrl.check_stiffness(horizon.h, lambda: _min_mass_eig(horizon, params))
-    lib, sink = horizon.robot.library, Collector(params.torque_limit) if sink is None else sink
+    lib, sink = horizon.robot.library, Collector(params.torque_limit, checkpoints(horizon)) if sink is None else sink
     eng = make_engine(lib, ctrl.name, horizon, engine, inputs.sensing)
     ref0 = horizon.reference_at_start()
     X0 = np.concatenate([ref0[0:6], ctrl.initial_state(model_params)]) if initial is None else \

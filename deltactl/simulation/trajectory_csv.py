@@ -16,7 +16,7 @@ from deltactl.simulation.smoothing import choose_mu, fit_path
 from deltactl.simulation.trajectories import Trajectory
 from deltactl.validation import nonnegative
 
-__all__ = ["CsvTrajectory", "read_trajectory_csv", "MIN_ROWS", "MAX_ROWS", "MIN_STEP"]
+__all__ = ["CsvTrajectory", "read_trajectory_csv", "plan_arrivals", "MIN_ROWS", "MAX_ROWS", "MIN_STEP"]
 
 log = logging.getLogger("deltactl.simulation.trajectories")
 
@@ -29,6 +29,18 @@ COLUMNS = ("t", "x", "y", "z")
 _NUMBER = re.compile(r"\s*[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)\s*", re.I)
 _BOMS = ((codecs.BOM_UTF32_LE, None), (codecs.BOM_UTF32_BE, None), (codecs.BOM_UTF8, "utf-8-sig"),
          (codecs.BOM_UTF16_LE, "utf-16"), (codecs.BOM_UTF16_BE, "utf-16"))
+
+
+def plan_arrivals(plan_json):
+    """``{"place_error_m": t, "pick_error_m": t}``: when a plan's legs arrive at the place and back at the
+    pick point (s, from its ``legs``: start plus motion time); empty without a readable plan.json."""
+    import json
+
+    try:
+        legs = json.loads(Path(plan_json).read_text())["legs"]
+        return {f"{leg['to']}_error_m": float(leg["start_s"]) + float(leg["motion_time_s"]) for leg in legs[:2]}
+    except (OSError, ValueError, KeyError, TypeError, IndexError):
+        return {}
 
 
 def _read_lines(path):
@@ -211,6 +223,10 @@ class CsvTrajectory(Trajectory):
     ----------
     lam : ndarray, shape (3,)
         The smoothing of each axis (s**3).  ``dt``, ``t0``, ``t1``: the time step and range (s).
+    checkpoints : dict
+        For a plan's ``trajectory.csv`` (a ``plan.json`` beside it), the planned arrivals (s):
+        ``{"place_error_m": t_place, "pick_error_m": t_pick}`` (see :mod:`deltactl.simulation.metrics`);
+        empty otherwise.
 
     Raises
     ------
@@ -259,6 +275,7 @@ class CsvTrajectory(Trajectory):
             raise InvalidInput(f"trajectory file {self.path}: the spline fit failed ({why}); "
                                "check that t is in s and x, y, z in m") from None
         self.lam = mu * self.dt**3
+        self.checkpoints = plan_arrivals(self.path.parent / "plan.json")
 
     def __call__(self, t):
         t = np.atleast_1d(np.asarray(t, float))

@@ -33,6 +33,8 @@ COMPARE_LAYOUT = Layout(COMPARISON_FILES + VISUAL_FILES, folders={"*": RUN_LAYOU
 
 #: A run keeps this many samples in memory before it streams them to disk.
 KEEP_SAMPLES = 2 ** 17
+#: The metrics a run tracking a plan adds (:mod:`deltactl.simulation.metrics`), None when not reached.
+PLAN_METRIC_KEYS = ("place_error_m", "pick_error_m")
 #: Largest number of samples kept for the figure of a long run (every k-th sample).
 FIGURE_SAMPLES = 100_000
 
@@ -41,6 +43,7 @@ def run_record(res, provenance):
     """The content of ``metrics.json``: the metrics, completeness, provenance and every option used."""
     rec = {k: (None if isinstance(v, float) and math.isnan(v) else v)
            for k, v in ((k, res.metrics.get(k)) for k in METRIC_KEYS)}
+    rec.update({k: res.metrics[k] for k in PLAN_METRIC_KEYS if k in res.metrics})  # a run tracking a plan
     rec["complete"] = res.complete
     if not res.complete:
         rec["message"] = res.message
@@ -60,13 +63,13 @@ class RunWriter:
     and whose metrics cover every sample.
     """
 
-    def __init__(self, folder, total, limit=math.inf, commanded=False):
+    def __init__(self, folder, total, limit=math.inf, commanded=False, checkpoints=()):
         self.path = Path(folder) / "trajectory.csv"
         self.commanded = commanded
         self._file = open(self.path, "w")
         self._file.write(",".join(RUN_CSV_COLUMNS + (COMMANDED_CSV_COLUMNS if commanded else ())) + "\n")
         self._held, self._kept, self._n_held = [], [], 0
-        self._acc = MetricsAccumulator(limit)
+        self._acc = MetricsAccumulator(limit, checkpoints)
         self.stride = max(1, -(-int(total) // FIGURE_SAMPLES)) if total > KEEP_SAMPLES else 1
         self._seen = 0
 
@@ -82,7 +85,7 @@ class RunWriter:
             return
         cols = [np.concatenate([p[i] for p in self._held]) for i in range(8)]
         self._held, self._n_held = [], 0
-        self._acc.add(cols[1], cols[3], cols[4], cols[5], cols[6], cols[7])
+        self._acc.add(cols[1], cols[3], cols[4], cols[5], cols[6], cols[7], t=cols[0])
         data = np.column_stack([cols[0], cols[1], cols[3], cols[4], cols[5], cols[6]]
                                + ([cols[7]] if self.commanded else []))
         np.savetxt(self._file, data, delimiter=",", fmt="%.17g")

@@ -18,11 +18,13 @@ def test_the_standard_cycle_is_centred_on_each_robots_working_plane():
         assert np.allclose(task.pick, [-STANDARD_ACROSS / 2, 0, z])
         assert np.allclose(task.place, [STANDARD_ACROSS / 2, 0, z])
         assert task.lift == 0.025 and task.payload == 0.0
-        assert task.limits.torque == limit == task.params.torque_limit
+        assert task.params.torque_limit == limit and task.torque_margin == 0.2
+        assert task.limits.torque == pytest.approx(0.8 * limit)  # the default margin kept free
+        assert make_task(robot, torque_margin=0).limits.torque == limit
         assert math.isinf(task.limits.speed) and math.isinf(task.limits.jerk)
     assert "estimate" in make_task("paper").torque_limit_source
     t = make_task("industrial", payload=1.5, torque_limit=300, speed_limit=6, jerk_limit=1e4)
-    assert t.params.payload == 1.5 and t.limits.torque == 300 and t.limits.speed == 6 and t.limits.jerk == 1e4
+    assert t.params.payload == 1.5 and t.limits.torque == 240 and t.limits.speed == 6 and t.limits.jerk == 1e4
     assert t.torque_limit_source == "given"
 
 
@@ -73,6 +75,8 @@ def test_a_torque_limit_that_cannot_hold_the_payload_at_rest_is_refused(paper):
     need = np.max(np.abs(robot.equilibrium_torque(path.sample(4001))))  # the static torque along the path
     assert need > np.max(np.abs(robot.equilibrium_torque(task.pick)))
     with pytest.raises(InvalidInput, match="cannot hold") as err:
-        check_task(robot, make_task("paper", payload=1.0, torque_limit=0.99 * need))
+        check_task(robot, make_task("paper", payload=1.0, torque_limit=0.99 * need, torque_margin=0))
     assert f"{need:.3g} N m" in str(err.value)
-    check_task(robot, make_task("paper", payload=1.0, torque_limit=1.01 * need))  # just enough to hold it
+    check_task(robot, make_task("paper", payload=1.0, torque_limit=1.01 * need, torque_margin=0))  # just enough
+    with pytest.raises(InvalidInput, match="--torque-margin"):  # but not with 20 % of it kept free
+        check_task(robot, make_task("paper", payload=1.0, torque_limit=1.01 * need))
