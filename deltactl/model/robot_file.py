@@ -23,8 +23,16 @@ from deltactl.contract import PARAMETERS, PLANT_FIELDS
 from deltactl.errors import InvalidInput
 from deltactl.model.robots import INDUSTRIAL
 
-__all__ = ["PRESET_VALUES", "FIELDS", "SENSING_TABLE", "read_toml", "read_params", "build", "params_toml",
-           "toml_number"]
+__all__ = [
+    "PRESET_VALUES",
+    "FIELDS",
+    "SENSING_TABLE",
+    "read_toml",
+    "read_params",
+    "build",
+    "params_toml",
+    "toml_number",
+]
 
 #: The values each preset name starts a file from (the paper's are the fields' defaults).
 PRESET_VALUES = {"paper": {}, "industrial": INDUSTRIAL}
@@ -40,7 +48,9 @@ def read_toml(path):
     """The parsed TOML of ``path`` (a dict), or a one-line :class:`InvalidInput` saying why not."""
     path = Path(path)
     if not path.is_file():
-        raise InvalidInput(f"robot file {path} " + ("is not a file" if path.exists() else "does not exist"))
+        raise InvalidInput(
+            f"robot file {path} " + ("is not a file" if path.exists() else "does not exist")
+        )
     try:
         with open(path, "rb") as f:
             return tomllib.load(f)
@@ -61,7 +71,9 @@ def _number(name, value, path):
         raise InvalidInput(f"{where} is a boolean; give a number ({unit})")
     if isinstance(value, str):
         if _WITH_UNIT.match(value):
-            raise InvalidInput(f"{where}: write a bare number in SI units ({unit}), without a unit or quotes")
+            raise InvalidInput(
+                f"{where}: write a bare number in SI units ({unit}), without a unit or quotes"
+            )
         raise InvalidInput(f"{where} is not a number; give one in {unit}")
     if not isinstance(value, (int, float)):
         raise InvalidInput(f"{where} is not a number; give one in {unit}")
@@ -100,25 +112,31 @@ def read_params(path, data=None):
     data = read_toml(path) if data is None else data
     preset = data.get("preset", "paper")
     if not isinstance(preset, str) or preset not in PRESET_VALUES:
-        raise InvalidInput(f"robot file {path}: preset = {preset!r}: choose one of "
-                           f"{', '.join(map(repr, PRESET_VALUES))}")
+        raise InvalidInput(
+            f"robot file {path}: preset = {preset!r}: choose one of "
+            f"{', '.join(map(repr, PRESET_VALUES))}"
+        )
     sensing = data.get(SENSING_TABLE)
     if SENSING_TABLE in data and not isinstance(sensing, dict):
-        raise InvalidInput(f"robot file {path}: {SENSING_TABLE} must be a table ([{SENSING_TABLE}])")
+        raise InvalidInput(
+            f"robot file {path}: {SENSING_TABLE} must be a table ([{SENSING_TABLE}])"
+        )
     values = {name: spec.default for name, spec in FIELDS.items()}
     values.update(PRESET_VALUES[preset])
     for key, value in data.items():
         if key in ("preset", SENSING_TABLE):
             continue
         if key not in FIELDS:
-            raise InvalidInput(f"robot file {path}: unknown key {key!r}; the keys are preset, "
-                               f"{', '.join(FIELDS)} and a [{SENSING_TABLE}] table")
+            raise InvalidInput(
+                f"robot file {path}: unknown key {key!r}; the keys are preset, "
+                f"{', '.join(FIELDS)} and a [{SENSING_TABLE}] table"
+            )
         values[key] = _number(key, value, path)
     return preset, values, sensing
 
 
 def build(cls, values, path):
-    """``cls(**values)`` (a :class:`~deltactl.Params`), an error of the whole set naming the file."""
+    """A :class:`~deltactl.Params` ``cls(**values)``; an error of the whole set names the file."""
     try:
         return cls(**values)
     except InvalidInput as e:

@@ -27,10 +27,15 @@ from deltactl.simulation.presets import PRESETS
 __all__ = ["SENSING_KEYS", "robot_preset", "load_robot_file", "robot_toml"]
 
 #: The keys of a robot file's ``[sensing]`` table and what each is (for the errors).
-SENSING_KEYS = {"encoder_counts": "counts per motor revolution, an integer (0: exact angles)",
-                "noise": "rad, >= 0", "velocity_cutoff": "Hz, >= 0 (0: none)",
-                "delay": "control periods, an integer from 0 to 1000", "seed": "an integer >= 0",
-                "mode": '"continuous" or "sampled"', "control_rate": "Hz, > 0"}
+SENSING_KEYS = {
+    "encoder_counts": "counts per motor revolution, an integer (0: exact angles)",
+    "noise": "rad, >= 0",
+    "velocity_cutoff": "Hz, >= 0 (0: none)",
+    "delay": "control periods, an integer from 0 to 1000",
+    "seed": "an integer >= 0",
+    "mode": '"continuous" or "sampled"',
+    "control_rate": "Hz, > 0",
+}
 _INTEGERS = ("encoder_counts", "delay", "seed")
 
 
@@ -38,8 +43,10 @@ def _sensing_value(key, value, path):
     """One ``[sensing]`` value, checked (one line naming the file and the key)."""
     where = f"robot file {path}: [sensing] {key} = {value!r}"
     if key not in SENSING_KEYS:
-        raise InvalidInput(f"robot file {path}: [sensing] has an unknown key {key!r}; the keys are "
-                           f"{', '.join(SENSING_KEYS)}")
+        raise InvalidInput(
+            f"robot file {path}: [sensing] has an unknown key {key!r}; the keys are "
+            f"{', '.join(SENSING_KEYS)}"
+        )
     if key == "mode":
         if value not in ("continuous", "sampled"):
             raise InvalidInput(f"{where}: give {SENSING_KEYS[key]}")
@@ -47,7 +54,9 @@ def _sensing_value(key, value, path):
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if key in _INTEGERS:
         ok = ok and float(value).is_integer()
-    if ok and (value < 0 or (key == "control_rate" and value == 0) or (key == "delay" and value > 1000)):
+    if ok and (
+        value < 0 or (key == "control_rate" and value == 0) or (key == "delay" and value > 1000)
+    ):
         ok = False
     if not ok:
         raise InvalidInput(f"{where}: give {SENSING_KEYS[key]}")
@@ -70,7 +79,7 @@ def _conditions(base, table, path):
 
 
 def load_robot_file(path):
-    """The :class:`~deltactl.simulation.presets.Preset` a robot file describes (see the module notes).
+    """The :class:`~deltactl.simulation.presets.Preset` of a robot file (see the module notes).
 
     Raises
     ------
@@ -82,8 +91,9 @@ def load_robot_file(path):
     params = robot_file.build(Params, values, path)
     base = PRESETS[name]
     sensing, mode, rate = _conditions(base, table, path)
-    return dataclasses.replace(base, params=params, sensing=sensing, mode=mode, control_rate=rate,
-                               file=str(path))
+    return dataclasses.replace(
+        base, params=params, sensing=sensing, mode=mode, control_rate=rate, file=str(path)
+    )
 
 
 def robot_preset(value):
@@ -98,22 +108,29 @@ def robot_preset(value):
         return PRESETS[value]
     path = Path(value)
     if not path.exists():
-        raise InvalidInput(f"--robot {value!r} is neither a preset ({', '.join(PRESETS)}) nor an existing robot "
-                           "file; `deltactl robot show --robot industrial > mine.toml` starts one")
+        raise InvalidInput(
+            f"--robot {value!r} is neither a preset ({', '.join(PRESETS)}) nor an existing robot "
+            "file; `deltactl robot show --robot industrial > mine.toml` starts one"
+        )
     return load_robot_file(path)
 
 
 def robot_toml(pre):
-    """The robot file of a preset (or of a file's robot): ``preset``, every parameter, ``[sensing]``."""
-    s = pre.sensing
-    lines = ["# a deltactl robot file (SI units; keys left out keep the preset's values)",
-             f'preset = "{pre.name}"  # the values, task and gains the file starts from', "",
-             pre.params.to_toml(), "[sensing]",
-             f'mode = "{pre.mode}"  # "continuous": the law inside the ODE; "sampled": zero-order hold',
-             f"control_rate = {robot_file.toml_number(float(pre.control_rate))}  # Hz, in the sampled mode",
-             f"encoder_counts = {s.encoder_counts or 0}  # per motor revolution; 0: exact angles",
-             f"noise = {robot_file.toml_number(s.noise)}  # rad, standard deviation of the angle noise",
-             f"velocity_cutoff = {robot_file.toml_number(s.velocity_cutoff or 0.0)}  # Hz, velocity filter; 0: none",
-             f"delay = {s.delay}  # control periods between measurement and torque",
-             f"seed = {s.seed}  # of the angle noise", ""]
+    """The robot file of a preset (or a file's robot): preset, parameters, [sensing]."""
+    s, num = pre.sensing, robot_file.toml_number
+    lines = [
+        "# a deltactl robot file (SI units; keys left out keep the preset's values)",
+        f'preset = "{pre.name}"  # the values, task and gains the file starts from',
+        "",
+        pre.params.to_toml(),
+        "[sensing]",
+        f'mode = "{pre.mode}"  # "continuous": the law inside the ODE; "sampled": zero-order hold',
+        f"control_rate = {num(float(pre.control_rate))}  # Hz, in the sampled mode",
+        f"encoder_counts = {s.encoder_counts or 0}  # per motor revolution; 0: exact angles",
+        f"noise = {robot_file.toml_number(s.noise)}  # rad, standard deviation of the angle noise",
+        f"velocity_cutoff = {num(s.velocity_cutoff or 0.0)}  # Hz, velocity filter; 0: none",
+        f"delay = {s.delay}  # control periods between measurement and torque",
+        f"seed = {s.seed}  # of the angle noise",
+        "",
+    ]
     return "\n".join(lines)

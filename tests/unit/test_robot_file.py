@@ -1,5 +1,5 @@
-"""Robot files: ``robot show`` reads back exactly, every bad key is refused in one line, and every command
-that takes a robot takes a file."""
+"""Robot files: ``robot show`` reads back exactly, every bad key is refused in one line, and
+every command that takes a robot takes a file."""
 
 import dataclasses
 import math
@@ -33,7 +33,9 @@ def test_robot_show_reads_back_exactly(name, tmp_path, capsys):
 
 
 def test_params_to_toml_keeps_every_bit(tmp_path):
-    p = dataclasses.replace(Params.industrial(), m1=0.1 + 0.2, I2=1e-300 * 3, payload=1 / 3, torque_limit=math.inf)
+    p = dataclasses.replace(
+        Params.industrial(), m1=0.1 + 0.2, I2=1e-300 * 3, payload=1 / 3, torque_limit=math.inf
+    )
     path = tmp_path / "p.toml"
     path.write_text(p.to_toml())
     assert Params.from_toml(path) == p
@@ -41,7 +43,10 @@ def test_params_to_toml_keeps_every_bit(tmp_path):
 
 def test_a_file_starts_from_its_preset_and_changes_what_it_names(tmp_path):
     path = tmp_path / "r.toml"
-    path.write_text('preset = "industrial"\nmP = 3.5\ngear_ratio = 50\n[sensing]\ndelay = 2\nencoder_counts = 0\n')
+    path.write_text(
+        'preset = "industrial"\nmP = 3.5\ngear_ratio = 50\n'
+        "[sensing]\ndelay = 2\nencoder_counts = 0\n"
+    )
     pre = robot_preset(str(path))
     ind = PRESETS["industrial"]
     assert pre.params == dataclasses.replace(ind.params, mP=3.5, gear_ratio=50.0)
@@ -53,16 +58,35 @@ def test_a_file_starts_from_its_preset_and_changes_what_it_names(tmp_path):
 
 
 REFUSED = [
-    ("mass = 4", "'mass'"), ("preset = 'robot'", "preset"), ("preset = 3", "preset"),
-    ("m1 = '4 kg'", "m1"), ("L1 = '420 mm'", "L1"), ("L1 = 'long'", "L1"), ("m1 = true", "m1"),
-    ("m1 = nan", "m1"), ("m1 = inf", "m1"), ("torque_limit = -inf", "torque_limit"), ("m1 = 0", "m1"),
-    ("damping = -1", "damping"), ("torque_limit = 0", "torque_limit"), ("m1 = [1, 2]", "m1"),
-    ("L2 = 0.1\nL1 = 0.05", "L2"), ("sensing = 3", "sensing"), ("[sensing]\nlag = 1", "'lag'"),
-    ("[sensing]\ndelay = 1.5", "delay"), ("[sensing]\ndelay = 1001", "delay"), ("[sensing]\ndelay = -1", "delay"),
-    ("[sensing]\nencoder_counts = 2.5", "encoder_counts"), ("[sensing]\nnoise = -1e-7", "noise"),
-    ("[sensing]\nnoise = '1 count'", "noise"), ("[sensing]\nvelocity_cutoff = -5", "velocity_cutoff"),
-    ("[sensing]\nseed = -1", "seed"), ("[sensing]\nmode = 'fast'", "mode"), ("[sensing]\ncontrol_rate = 0", "control_rate"),
-    ("[sensing]\ncontrol_rate = true", "control_rate"), ("m1 = = 3", "not valid TOML"),
+    ("mass = 4", "'mass'"),
+    ("preset = 'robot'", "preset"),
+    ("preset = 3", "preset"),
+    ("m1 = '4 kg'", "m1"),
+    ("L1 = '420 mm'", "L1"),
+    ("L1 = 'long'", "L1"),
+    ("m1 = true", "m1"),
+    ("m1 = nan", "m1"),
+    ("m1 = inf", "m1"),
+    ("torque_limit = -inf", "torque_limit"),
+    ("m1 = 0", "m1"),
+    ("damping = -1", "damping"),
+    ("torque_limit = 0", "torque_limit"),
+    ("m1 = [1, 2]", "m1"),
+    ("L2 = 0.1\nL1 = 0.05", "L2"),
+    ("sensing = 3", "sensing"),
+    ("[sensing]\nlag = 1", "'lag'"),
+    ("[sensing]\ndelay = 1.5", "delay"),
+    ("[sensing]\ndelay = 1001", "delay"),
+    ("[sensing]\ndelay = -1", "delay"),
+    ("[sensing]\nencoder_counts = 2.5", "encoder_counts"),
+    ("[sensing]\nnoise = -1e-7", "noise"),
+    ("[sensing]\nnoise = '1 count'", "noise"),
+    ("[sensing]\nvelocity_cutoff = -5", "velocity_cutoff"),
+    ("[sensing]\nseed = -1", "seed"),
+    ("[sensing]\nmode = 'fast'", "mode"),
+    ("[sensing]\ncontrol_rate = 0", "control_rate"),
+    ("[sensing]\ncontrol_rate = true", "control_rate"),
+    ("m1 = = 3", "not valid TOML"),
 ]
 
 
@@ -84,7 +108,7 @@ def test_a_missing_robot_is_neither_a_preset_nor_a_file(tmp_path, capsys):
 
 
 def test_every_command_that_takes_a_robot_takes_a_file(tmp_path):
-    """simulate, compare, plan, excite, identify and export-mjcf build their robot from the file."""
+    """simulate, compare, plan, excite, identify and export-mjcf build the file's robot."""
     from deltactl.cli import _parser
     from deltactl.cli.identify import _robot
     from deltactl.cli.run import _setup
@@ -103,4 +127,6 @@ def test_every_command_that_takes_a_robot_takes_a_file(tmp_path):
         assert _robot(_parser().parse_args(command + ["--robot", str(path)])).params.mP == 3.25
     path.write_text("L1 = 0.31\n")
     assert main(["export-mjcf", "--robot", str(path), "--out", str(tmp_path / "r.xml")]) == 0
-    assert 'fromto="0 0 0 0.31 0.0 0.0"' in (tmp_path / "r.xml").read_text()  # the file's upper arm
+    assert (
+        'fromto="0 0 0 0.31 0.0 0.0"' in (tmp_path / "r.xml").read_text()
+    )  # the file's upper arm
