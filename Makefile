@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: study derive test bench tables real-robot identification adaptive planning lint clean example lib \
+.PHONY: study derive test bench tables real-robot identification adaptive planning workflow lint clean example lib \
   install c-check mutate
 
 $(STAMP): pyproject.toml
@@ -45,6 +45,10 @@ adaptive: $(STAMP)
 # Pick-and-place cycle times by method, and the controllers tracking a planned cycle (docs/planning.md).
 planning: $(STAMP)
 	cd bench && ../$(PY) planning.py
+
+# From a robot's logs to a pick and place: excite, log, identify, plan, track, report (docs/workflow.md).
+workflow: $(STAMP)
+	cd bench && ../$(PY) workflow.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check derive deltactl tests bench tools
