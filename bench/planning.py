@@ -63,7 +63,8 @@ def cycle_rows():
     rows, plans = [], {}
     for robot in ROBOTS:
         for payload in PAYLOADS:
-            task = make_task(robot, payload=payload, torque_margin=0.0)  # minimum time: the limit itself
+            # minimum time: the limit itself
+            task = make_task(robot, payload=payload, torque_margin=0.0)
             got = {m: plan_cycle(task, m) for m in METHODS}
             plans[robot, payload] = got
             opt = got["optimal"]
@@ -86,8 +87,9 @@ def speed_limit_rows(plans):
     rows = []
     for payload in PAYLOADS:
         free = plans["industrial", payload]["optimal"]
-        plan = plan_cycle(make_task("industrial", payload=payload, speed_limit=MOTOR_SPEED_LIMIT, torque_margin=0.0),
-                          "optimal")
+        task = make_task("industrial", payload=payload, speed_limit=MOTOR_SPEED_LIMIT,
+                         torque_margin=0.0)
+        plan = plan_cycle(task, "optimal")
         peak = [max(p.verification["peaks"]["speed_rad_s"]) for p in (free, plan)]
         rows.append([f"{payload:g}", f"{free.cycle_time_s:.3f} s ({peak[0]:.2f})", f"{plan.cycle_time_s:.3f} s "
                      f"({peak[1]:.2f})", f"{plan.picks_per_minute:.0f}", f"{plan.solver['iterations']}",
@@ -131,7 +133,8 @@ def tracking_rows(plans):
     rows, windup = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for robot in ROBOTS:
-            fastest = plans[robot, TRACKING_PAYLOAD]["optimal"].cycle_time_s  # minimum time, no margin
+            # minimum time, no margin
+            fastest = plans[robot, TRACKING_PAYLOAD]["optimal"].cycle_time_s
             task = make_task(robot, payload=TRACKING_PAYLOAD)  # the default torque margin
             got = {"optimal": plan_cycle(task, "optimal")}
             got[got["optimal"].best_baseline] = plan_cycle(task, got["optimal"].best_baseline)
@@ -139,7 +142,8 @@ def tracking_rows(plans):
                 folder = Path(tmp) / f"{robot}-{method}"
                 folder.mkdir()
                 write_plan_files(folder, got[method])
-                cycle = f"{method} ({got[method].cycle_time_s:.3f} s, {100 * fastest / got[method].cycle_time_s:.0f} %)"
+                T = got[method].cycle_time_s
+                cycle = f"{method} ({T:.3f} s, {100 * fastest / T:.0f} %)"
                 for c in CONTROLLERS:
                     for mode, sensed, name in MODES:
                         res, miss = track(got[method], folder / "trajectory.csv", c, mode, sensed)
@@ -154,8 +158,9 @@ def tracking_rows(plans):
                             plain, _ = track(got[method], folder / "trajectory.csv", c, mode, sensed,
                                              adapt_limit=math.inf)
                             windup.append([*rows[-1][:2], name, *_windup_cells(res, plain, got[method].task.params)])
-    head = ["robot", "cycle (rate: % of minimum time)", "controller", "mode", "rms platform error (mm)", "peak (mm)",
-            "place_error_m (mm)", "pick_error_m (mm)", "max commanded torque (N m)", "saturated fraction", "complete"]
+    head = ["robot", "cycle (rate: % of minimum time)", "controller", "mode",
+            "rms platform error (mm)", "peak (mm)", "place_error_m (mm)", "pick_error_m (mm)",
+            "max commanded torque (N m)", "saturated fraction", "complete"]
     windup_head = ["robot", "cycle", "mode", "rms platform error (mm): held / plain",
                    "max commanded torque (N m): held / plain", "m2 estimate at the end (kg): held / plain (robot)"]
     return _table(head, rows, right=range(4, 10)), _table(windup_head, windup, right=range(3, 6))

@@ -25,8 +25,8 @@ COMMANDS = ("excite", "identify")
 
 def _robot_options(p, what):
     p.add_argument("--robot", default="paper", metavar="NAME|FILE",
-                   help=f"the robot whose {what}: a preset (paper, default; industrial: the Autonox24 RL5 "
-                        "Delta) or a robot file (TOML; deltactl robot show)")
+                   help=f"the robot whose {what}: a preset (paper, default; industrial: the "
+                        "Autonox24 RL5 Delta) or a robot file (TOML; deltactl robot show)")
     p.add_argument("--robot-param", action="append", default=[], metavar="NAME=VALUE",
                    help="change one of the robot's parameters (repeatable)")
     p.add_argument("--force", action="store_true", help="replace an existing output")
@@ -117,8 +117,10 @@ def _identify(args, stdout):
     log = read_log(args.log, cutoff)
     validate = read_log(args.validate, cutoff) if args.validate else None
     ident = identify(log, robot, validate=validate, cutoff=cutoff, held=args.torques == "held")
-    dest = write_identification(args.out, ident, log, validate, args.robot, force=args.force, robot=pre)
-    more = ", robot.toml" if (dest / "robot.toml").exists() else " (no robot.toml: see identified.md)"
+    dest = write_identification(args.out, ident, log, validate, args.robot, force=args.force,
+                                robot=pre)
+    more = (", robot.toml" if (dest / "robot.toml").exists()
+            else " (no robot.toml: see identified.md)")
     print(f"identified: {dest / 'identified.json'}, identified.md, figure.png{more}", file=stdout)
     for name, e in ident.base_parameters().items():
         print(f"  {name:17s} {e['value']:12.6g} ± {e['std']:.3g}", file=stdout)

@@ -12,12 +12,13 @@ __all__ = ["Parser", "UsageError", "number", "integer", "gain", "robot_params", 
            "GAIN_OPTIONS", "ROBOT_HELP", "robot_preset"]
 
 #: The help of every ``--robot``: a preset's name or a robot file.
-ROBOT_HELP = ("the robot: a preset (paper, default; industrial: an Autonox24 RL5 Delta with gears, friction, a "
-              "torque limit, encoders and 2 kHz control with delay) or a robot file (TOML; deltactl robot show)")
+ROBOT_HELP = ("the robot: a preset (paper, default; industrial: an Autonox24 RL5 Delta with "
+              "gears, friction, a torque limit, encoders and 2 kHz control with delay) or a "
+              "robot file (TOML; deltactl robot show)")
 
 
 def robot_preset(value):
-    """The :class:`~deltactl.simulation.presets.Preset` of ``--robot`` (a preset's name or a robot file)."""
+    """The :class:`~deltactl.simulation.presets.Preset` of ``--robot`` (a name or a robot file)."""
     from deltactl.simulation.robot_spec import robot_preset as resolve
 
     return resolve(value)
@@ -110,12 +111,13 @@ def robot_params(items, base=None):
 def add_run_options(p):
     """The options of ``simulate`` and ``compare`` (those left unset take the ``--robot`` preset's values)."""
     a = p.add_argument
-    a("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP + "; with its task, gains and conditions")
+    a("--robot", default="paper", metavar="NAME|FILE",
+      help=ROBOT_HELP + "; with its task, gains and conditions")
     a("--duration", type=number, default=2.0, help="simulated time, s (default 2)")
     a("--mismatch", type=number, default=None,
       help="controllers' masses and inertias = robot's x this (default 1.3; not with --model)")
-    a("--model", metavar="FILE", help="the controllers' model as a robot file (e.g. identify's robot.toml), "
-      "in place of the robot x --mismatch")
+    a("--model", metavar="FILE", help="the controllers' model as a robot file (e.g. identify's "
+      "robot.toml), in place of the robot x --mismatch")
     a("--no-disturbance", action="store_true", help="switch the joint disturbance off")
     a("--disturbance-scale", type=number, default=None,
       help="amplitude of [sin 20t, cos 20t, sin 20t] N m (default: the robot's, 1 for the paper's)")

@@ -60,16 +60,17 @@ def add_parser(sub):
     a("--torque-limit", type=number, metavar="NM", help="joint torque limit, N m (default the robot's: 400 for "
       "the industrial; an estimated 40 for the paper's robot, which has none)")
     a("--torque-margin", type=number, default=DEFAULT_TORQUE_MARGIN, metavar="F",
-      help=f"fraction of the torque limit kept free for the controller's feedback, 0 <= F < 1 (default "
-           f"{DEFAULT_TORQUE_MARGIN:g}: about 89 %% of the minimum-time rate on the standard cycle; 0: minimum time)")
+      help=f"fraction of the torque limit kept free for the controller's feedback, 0 <= F < 1 "
+           f"(default {DEFAULT_TORQUE_MARGIN:g}: about 89 %% of the minimum-time rate on the "
+           "standard cycle; 0: minimum time)")
     a("--speed-limit", type=number, metavar="RAD_S", help="joint rate limit, rad/s (default none)")
     a("--jerk-limit", type=number, metavar="RAD_S3", help="joint jerk limit, rad/s^3 (default none)")
     a("--method", choices=METHODS, default="optimal",
       help="optimal: minimum time by IPOPT on the compiled model (default); polynomial or cycloidal: the path "
            "time-scaled by that law, shortest duration by bisection")
     a("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP)
-    a("--model", metavar="FILE", help="plan on this robot file instead (what the controllers believe, e.g. "
-      "identify's robot.toml); the pick and place defaults stay --robot's")
+    a("--model", metavar="FILE", help="plan on this robot file instead (what the controllers "
+      "believe, e.g. identify's robot.toml); the pick and place defaults stay --robot's")
     a("--out", required=True, metavar="DIR", help="plan folder")
     a("--force", action="store_true", help="replace a plan already in --out (only files deltactl wrote)")
     a("--report", action="store_true", help="also write --out/report.html")
@@ -97,20 +98,23 @@ def _summary(plan, dest, args):
     v = plan.verification
     rep = v["replay"]
     lines.append(f"verified: open-loop replay within {max(rep['leg_max_error_m']):.2g} m per leg, "
-                 f"{rep['cycle_max_error_m']:.2g} m over the cycle; torques within {task.limits.torque:.4g} N m "
-                 f"({100 * task.torque_margin:g} % of the {task.params.torque_limit:g} N m limit kept free; peak "
-                 f"{100 * v['margins']['torque_Nm']:.2f} % below); lift clearance kept at all {v['samples']} samples")
+                 f"{rep['cycle_max_error_m']:.2g} m over the cycle; torques within "
+                 f"{task.limits.torque:.4g} N m ({100 * task.torque_margin:g} % of the "
+                 f"{task.params.torque_limit:g} N m limit kept free; peak "
+                 f"{100 * v['margins']['torque_Nm']:.2f} % below); lift clearance kept at all "
+                 f"{v['samples']} samples")
     params = [f"--robot-param payload={task.payload:g}"] if args.payload is not None else []
     if task.params.torque_limit != robot_preset(args.robot).params.torque_limit:
         params.append(f"--robot-param torque_limit={task.params.torque_limit:g}")
     model = ["--model", args.model] if args.model else []
-    lines.append(" ".join(["track it: deltactl simulate --robot", args.robot, *model, *params, "--trajectory",
+    lines.append(" ".join(["track it: deltactl simulate --robot", args.robot, *model, *params,
+                           "--trajectory",
                            str(dest / "trajectory.csv"), f"--duration {plan.cycle_time_s:.3f} --controller nnsmc"]))
     return lines
 
 
 def _planned_robot(args):
-    """The robot the plan is made for: ``--robot``'s preset, with ``--model``'s parameters if given."""
+    """The robot the plan is for: ``--robot``'s preset, with ``--model``'s parameters if given."""
     import dataclasses
 
     pre = robot_preset(args.robot)
@@ -125,8 +129,9 @@ def run(args, stdout, stderr):
     from deltactl.planning import make_task, plan_cycle
     from deltactl.planning.output import PLAN_LAYOUT, write_plan_files
 
-    task = make_task(_planned_robot(args), pick=args.pick, place=args.place, lift=args.lift, payload=args.payload,
-                     torque_limit=args.torque_limit, speed_limit=args.speed_limit, jerk_limit=args.jerk_limit,
+    task = make_task(_planned_robot(args), pick=args.pick, place=args.place, lift=args.lift,
+                     payload=args.payload, torque_limit=args.torque_limit,
+                     speed_limit=args.speed_limit, jerk_limit=args.jerk_limit,
                      torque_margin=args.torque_margin)
     staged = StagedFolder(Path(args.out), PLAN_LAYOUT)
     _refuse_other_kind(staged.dest)

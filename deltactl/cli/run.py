@@ -105,7 +105,9 @@ def _setup(args, names):
 
 
 def controllers_model(args, pre, params):
-    """The controllers' model: ``--model``'s robot file, or the preset's model of ``params`` x ``--mismatch``.
+    """The controllers' model: ``--model``'s robot file, or the preset's model of ``params`` x
+    ``--mismatch``.
+
 
     Leaves ``args.mismatch`` as recorded: the factor used, or None with ``--model``.
     """
@@ -124,15 +126,16 @@ def provenance(robot):
             "casadi_version": man["casadi_version"], "c_sha256": robot.library.c_sha256}
 
 
-def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None, model_file=None):
+def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None,
+             model_file=None):
     """Run one controller into ``folder`` (streamed; its figure by ``figures``); return its result."""
     from deltactl.simulation.runner import checkpoints, run_horizon
 
     folder.mkdir(exist_ok=True)
     params = horizon.robot.params
     writer = RunWriter(folder, horizon.n_out + 1, params.torque_limit,
-                       commanded=np.isfinite(params.torque_limit) or bool(sensing and sensing.delay),
-                       checkpoints=checkpoints(horizon))
+                       commanded=np.isfinite(params.torque_limit)
+                       or bool(sensing and sensing.delay), checkpoints=checkpoints(horizon))
     try:
         res = run_horizon(horizon, ctrl, model, disturbance=dist, sink=writer, sensing=sensing)
     finally:

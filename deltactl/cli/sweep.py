@@ -23,8 +23,8 @@ def add_command(sub):
     a("--controllers", default="ctc,smc,nnsmc", help="comma-separated (default ctc,smc,nnsmc)")
     a("--mass-mismatch", default="0.7:1.3", metavar="LO:HI",
       help="range of each model factor of m1, m2, mP, I1, I2 (default 0.7:1.3)")
-    a("--model", metavar="FILE", help="the controllers' model as a robot file, fixed for every sample; the "
-      "--mass-mismatch factors then multiply the robot's masses and inertias instead")
+    a("--model", metavar="FILE", help="the controllers' model as a robot file, fixed for every "
+      "sample; the --mass-mismatch factors then multiply the robot's masses and inertias instead")
     a("--disturbance-scale", default="0:2", metavar="LO:HI",
       help="range of the scale of [sin 20t, cos 20t, sin 20t] N m (default 0:2)")
     a("--payload", default="0:0.5", metavar="LO:HI",

@@ -26,11 +26,12 @@ from deltactl.identification.estimate import ASSUMPTION, PHYSICAL_NAMES
 from deltactl.visual.report import _image, _section, kind, markdown_html
 from deltactl.visual.runs import read_json
 
-__all__ = ["IDENTIFY_LAYOUT", "record", "markdown", "plot_torques", "robot_file_text", "write_identification"]
+__all__ = ["IDENTIFY_LAYOUT", "record", "markdown", "plot_torques", "robot_file_text",
+           "write_identification"]
 
 #: The files ``deltactl identify`` writes (and ``deltactl report`` adds).
-IDENTIFY_LAYOUT = Layout(("identified.json", "identified.md", "figure.png", "robot.toml", "report.html"),
-                         marker="identified.json")
+IDENTIFY_LAYOUT = Layout(("identified.json", "identified.md", "figure.png", "robot.toml",
+                          "report.html"), marker="identified.json")
 _UNITS = {"m1": "kg", "m2": "kg", "mP": "kg", "I1": "kg m^2", "I2": "kg m^2", "damping": "N m s/rad",
           "coulomb_friction": "N m"}
 
@@ -108,12 +109,13 @@ def plot_torques(ident, validation=False):
 
 
 def robot_file_text(ident, robot, log_name="a log"):
-    """``robot.toml``: the robot file of ``robot`` (a preset) with the identified parameters, or None.
+    """``robot.toml``: the robot file of ``robot`` (a preset) with the identified values, or None.
 
     The base parameters are split by :func:`~deltactl.identification.estimate.identified_params`
     (uniform rods; the drive as given; payload in ``mP``; a negative friction estimate taken as 0);
-    None if they make no physical robot.  Geometry, gravity, drive, ``coulomb_velocity``, the torque
-    limit and the ``[sensing]`` table are ``robot``'s: only the base parameters are identified.
+    None if they make no physical robot.  Geometry, gravity, drive, ``coulomb_velocity``, the
+    torque limit and the ``[sensing]`` table are ``robot``'s: only the base parameters are
+    identified.
     """
     import dataclasses
 
@@ -125,15 +127,16 @@ def robot_file_text(ident, robot, log_name="a log"):
     except InvalidInput:
         return None
     text = robot_toml(dataclasses.replace(robot, params=params))
-    head = (f"# identified by deltactl {__version__} from {log_name}: m1, m2, mP, I1, I2, damping and "
-            "coulomb_friction\n"
+    head = (f"# identified by deltactl {__version__} from {log_name}: m1, m2, mP, I1, I2, "
+            "damping and coulomb_friction\n"
             f"# split from the six base parameters ({ASSUMPTION}); the rest as the robot given\n")
     return head + text
 
 
-def write_identification(dest, ident, log, validate=None, robot_name="paper", force=False, robot=None):
-    """Write the three files (four with ``robot``, a preset: ``robot.toml``) into ``dest`` whole or not at all;
-    returns the folder.
+def write_identification(dest, ident, log, validate=None, robot_name="paper", force=False,
+                         robot=None):
+    """Write the three files (four with ``robot``, a preset: ``robot.toml``) into ``dest`` whole
+    or not at all; returns the folder.
 
     Raises
     ------

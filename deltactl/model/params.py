@@ -75,8 +75,8 @@ class _ParamsMethods:
 
     @classmethod
     def from_toml(cls, path):
-        """The robot of a robot file (:mod:`deltactl.model.robot_file`): its ``preset`` (default the
-        paper's) with the file's values; the ``[sensing]`` table, if any, is not read here.
+        """The robot of a robot file (:mod:`deltactl.model.robot_file`): its ``preset``
+        (default the paper's) with the file's values; a ``[sensing]`` table is not read here.
 
         Raises
         ------
@@ -86,7 +86,7 @@ class _ParamsMethods:
         return robot_file.build(cls, robot_file.read_params(path)[1], path)
 
     def to_toml(self):
-        """Every field as a robot file's lines (SI units), which :meth:`from_toml` reads back exactly."""
+        """Every field as a robot file's lines (SI units); :meth:`from_toml` reads them back."""
         return robot_file.params_toml(self)
 
 

@@ -41,12 +41,12 @@ PATH_SAMPLES = 5000
 #: Every method plans to this fraction of each limit, so that the motion between the instants the planner
 #: checks (and its solver's tolerances) stays within the limit; every plan is then verified at the limit itself.
 PLANNING_FRACTION = 1 - 1e-3
-#: The fraction of the torque limit a plan leaves free for feedback (``--torque-margin``).  A plan at the
-#: limit leaves the controller nothing to correct with: every controller tracking one saturates
-#: (docs/planning.md).  0.2 keeps 80 N m of the industrial robot's 400 N m free, which covers the torque of
-#: a 20 % error in masses and inertias on the inertial part, and costs about 1 - sqrt(0.8) = 11 % of the
-#: rate where the torque is inertial (the cycle time scales as 1/sqrt(torque)): the default plan keeps
-#: about 89 % of the minimum-time rate (docs/planning.md).
+#: The fraction of the torque limit a plan leaves free for feedback (``--torque-margin``).  A plan
+#: at the limit leaves the controller nothing to correct with: every controller tracking one
+#: saturates (docs/planning.md).  0.2 keeps 80 N m of the industrial robot's 400 N m free, which
+#: covers the torque of a 20 % error in masses and inertias on the inertial part, and costs about
+#: 1 - sqrt(0.8) = 11 % of the rate where the torque is inertial (the cycle time scales as
+#: 1/sqrt(torque)): the default plan keeps 89 % of the minimum-time rate (docs/planning.md).
 DEFAULT_TORQUE_MARGIN = 0.2
 
 
@@ -112,21 +112,24 @@ class Task:
         """JSON-ready."""
         return {"robot": self.robot, "pick_m": self.pick.tolist(), "place_m": self.place.tolist(),
                 "lift_m": self.lift, "payload_kg": self.payload, "limits": self.limits.describe(),
-                "torque_limit_source": self.torque_limit_source, "torque_margin": self.torque_margin}
+                "torque_limit_source": self.torque_limit_source,
+                "torque_margin": self.torque_margin}
 
 
 def _limit(value, name, default=math.inf):
     return default if value is None else positive(value, name)
 
 
-def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=None, torque_limit=None,
+def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=None,
+              torque_limit=None,
               speed_limit=None, jerk_limit=None, torque_margin=DEFAULT_TORQUE_MARGIN):
     """The task, validated (values only: :func:`check_task` checks it against the robot).
 
     Parameters
     ----------
     robot : {"paper", "industrial"} or Preset
-        A preset's name, or a preset (a robot file's: :func:`deltactl.simulation.robot_spec.robot_preset`).
+        A preset's name, or a preset (a robot file's:
+        :func:`deltactl.simulation.robot_spec.robot_preset`).
     pick, place : array_like (3,), optional
         m; default the standard cycle on the robot's working plane.
     lift : float
@@ -156,14 +159,17 @@ def make_task(robot="paper", pick=None, place=None, lift=STANDARD_LIFT, payload=
     if torque_limit is not None:
         source, limit = "given", positive(torque_limit, "torque limit")
     elif math.isfinite(pre.params.torque_limit):
-        source, limit = f"the robot file {pre.file}" if pre.file else f"the {robot} preset", pre.params.torque_limit
+        source = f"the robot file {pre.file}" if pre.file else f"the {robot} preset"
+        limit = pre.params.torque_limit
     else:
         source, limit = "estimate: 8.23 x the peak torque of the paper's task (deltactl.planning.task)", \
             PAPER_TORQUE_LIMIT
     margin = nonnegative(torque_margin, "torque margin")
     if margin >= 1:
-        raise InvalidInput(f"torque margin={torque_margin!r} must be below 1 (a fraction of the torque limit)")
-    limits = Limits((1 - margin) * limit, _limit(speed_limit, "speed limit"), _limit(jerk_limit, "jerk limit"))
+        raise InvalidInput(f"torque margin={torque_margin!r} must be below 1 (a fraction of the "
+                           "torque limit)")
+    limits = Limits((1 - margin) * limit, _limit(speed_limit, "speed limit"),
+                    _limit(jerk_limit, "jerk limit"))
     params = dataclasses.replace(pre.params, payload=payload, torque_limit=limit)
     return Task(robot, params, pick, place, lift, limits, source, pre.file, margin)
 
@@ -212,7 +218,8 @@ def check_task(robot, task):
         if task.torque_margin:
             what = (f"the torque limit less its margin ({task.params.torque_limit:g} N m less "
                     f"{100 * task.torque_margin:g} %: {task.limits.torque:.4g} N m)")
-        raise InvalidInput(f"{what} cannot hold the platform with {task.payload:g} kg of payload at rest at "
-                           f"{_where(x[k])} (it needs {hold[k]:.3g} N m): raise --torque-limit"
-                           + (", lower --torque-margin" if task.torque_margin else "") + " or lower --payload")
+        more = ", lower --torque-margin" if task.torque_margin else ""
+        raise InvalidInput(f"{what} cannot hold the platform with {task.payload:g} kg of payload "
+                           f"at rest at {_where(x[k])} (it needs {hold[k]:.3g} N m): raise "
+                           f"--torque-limit{more} or lower --payload")
     return path

@@ -37,8 +37,8 @@ class MetricsAccumulator:
         self._u_last = None
 
     def add(self, theta, theta_d, x, x_d, u, u_cmd=None, t=None):
-        """Add a batch of samples (arrays of shape (N, 3)); ``u`` applied, ``u_cmd`` requested (default ``u``);
-        ``t`` (N,), s, their times (needed for the checkpoints)."""
+        """Add a batch of samples (arrays of shape (N, 3)); ``u`` applied, ``u_cmd`` requested
+        (default ``u``); ``t`` (N,), s, their times (needed for the checkpoints)."""
         u = np.asarray(u, float)
         if not len(u):
             return
@@ -60,12 +60,13 @@ class MetricsAccumulator:
         self.samples += len(u)
 
     def _checkpoints(self, t, e):
-        """The error's norm at each checkpoint inside this batch (or between it and the previous one)."""
+        """The error's norm at each checkpoint in this batch (or between it and the last one)."""
         if self._last is not None:
             t, e = np.concatenate([self._last[0], t]), np.vstack([self._last[1], e])
         for name, tc in self._checks.items():
             if name not in self._found and t[0] <= tc <= t[-1]:
-                self._found[name] = float(np.linalg.norm([np.interp(tc, t, e[:, i]) for i in range(3)]))
+                at = [np.interp(tc, t, e[:, i]) for i in range(3)]
+                self._found[name] = float(np.linalg.norm(at))
         self._last = (t[-1:], e[-1:])
 
     def result(self, wall_time_s):

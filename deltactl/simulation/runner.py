@@ -225,7 +225,8 @@ def run_horizon(horizon, controller, model_params, disturbance=True, params=None
     func, scale = horizon.disturbance_spec(disturbance)
     inputs = _inputs(horizon, ctrl, params, model_params, sensing)
     ctrl.check_stiffness(horizon.h, lambda: _min_mass_eig(horizon, params))
-    lib, sink = horizon.robot.library, Collector(params.torque_limit, checkpoints(horizon)) if sink is None else sink
+    lib = horizon.robot.library
+    sink = Collector(params.torque_limit, checkpoints(horizon)) if sink is None else sink
     eng = make_engine(lib, ctrl.name, horizon, engine, inputs.sensing)
     ref0 = horizon.reference_at_start()
     X0 = np.concatenate([ref0[0:6], ctrl.initial_state(model_params)]) if initial is None else \

@@ -16,7 +16,8 @@ from deltactl.simulation.smoothing import choose_mu, fit_path
 from deltactl.simulation.trajectories import Trajectory
 from deltactl.validation import nonnegative
 
-__all__ = ["CsvTrajectory", "read_trajectory_csv", "plan_arrivals", "MIN_ROWS", "MAX_ROWS", "MIN_STEP"]
+__all__ = ["CsvTrajectory", "read_trajectory_csv", "plan_arrivals", "MIN_ROWS", "MAX_ROWS",
+           "MIN_STEP"]
 
 log = logging.getLogger("deltactl.simulation.trajectories")
 
@@ -32,13 +33,15 @@ _BOMS = ((codecs.BOM_UTF32_LE, None), (codecs.BOM_UTF32_BE, None), (codecs.BOM_U
 
 
 def plan_arrivals(plan_json):
-    """``{"place_error_m": t, "pick_error_m": t}``: when a plan's legs arrive at the place and back at the
-    pick point (s, from its ``legs``: start plus motion time); empty without a readable plan.json."""
+    """``{"place_error_m": t, "pick_error_m": t}``: when a plan's legs arrive at the place and
+    back at the pick point (s, from its ``legs``: start plus motion time); empty without a
+    readable plan.json."""
     import json
 
     try:
         legs = json.loads(Path(plan_json).read_text())["legs"]
-        return {f"{leg['to']}_error_m": float(leg["start_s"]) + float(leg["motion_time_s"]) for leg in legs[:2]}
+        return {f"{leg['to']}_error_m": float(leg["start_s"]) + float(leg["motion_time_s"])
+                for leg in legs[:2]}
     except (OSError, ValueError, KeyError, TypeError, IndexError):
         return {}
 
@@ -225,8 +228,8 @@ class CsvTrajectory(Trajectory):
         The smoothing of each axis (s**3).  ``dt``, ``t0``, ``t1``: the time step and range (s).
     checkpoints : dict
         For a plan's ``trajectory.csv`` (a ``plan.json`` beside it), the planned arrivals (s):
-        ``{"place_error_m": t_place, "pick_error_m": t_pick}`` (see :mod:`deltactl.simulation.metrics`);
-        empty otherwise.
+        ``{"place_error_m": t_place, "pick_error_m": t_pick}``
+        (see :mod:`deltactl.simulation.metrics`); empty otherwise.
 
     Raises
     ------

@@ -93,7 +93,8 @@ def sample_params(base, draws, model=None):
         robot (``base`` with the payload, Coulomb friction and rotor inertia drawn, all
         unknown to the controllers).
     """
-    scaled = dataclasses.replace(base, **{n: getattr(base, n) * draws[f"factor_{n}"] for n in MISMATCH_SCALED})
+    factors = {n: getattr(base, n) * draws[f"factor_{n}"] for n in MISMATCH_SCALED}
+    scaled = dataclasses.replace(base, **factors)
     if model is None:
         model = scaled
     else:

@@ -141,8 +141,8 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
     controllers : str or sequence of str
         Names from ``ctc``, ``smc``, ``nnsmc`` (a string separates them by commas).
     mass_mismatch : (lo, hi) or "lo:hi"
-        Range of the model factors of m1, m2, mP, I1, I2 (dimensionless, > 0); with ``model``, of the
-        robot's factors.
+        Range of the model factors of m1, m2, mP, I1, I2 (dimensionless, > 0); with ``model``,
+        of the robot's factors.
     model : Params, optional
         The controllers' model, fixed (``--model``; recorded in ``sweep.json`` as ``model``,
         ``null`` for an infinite limit): the factors then draw robots around the paper's.
@@ -208,9 +208,10 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
             raise InvalidInput("model must be a deltactl.Params (the controllers' model)")
         differ = [n for n in SHARED if getattr(model, n) != getattr(Params.paper(), n)]
         if differ:
-            raise InvalidInput(f"the sweep's robots are the paper's: the model must share their geometry, gravity "
-                               f"and drive; its {', '.join(differ)} differ")
-        config["model"] = record["model"] = {k: (v if math.isfinite(v) else None) for k, v in model.as_dict().items()}
+            raise InvalidInput(f"the sweep's robots are the paper's: the model must share their "
+                               f"geometry, gravity and drive; its {', '.join(differ)} differ")
+        values = {k: (v if math.isfinite(v) else None) for k, v in model.as_dict().items()}
+        config["model"] = record["model"] = values
     out = Path(out)
     done, new, run_s = _run(out, opt, config, record, progress)
     complete = len(done) == opt["samples"]

@@ -33,7 +33,7 @@ COMPARE_LAYOUT = Layout(COMPARISON_FILES + VISUAL_FILES, folders={"*": RUN_LAYOU
 
 #: A run keeps this many samples in memory before it streams them to disk.
 KEEP_SAMPLES = 2 ** 17
-#: The metrics a run tracking a plan adds (:mod:`deltactl.simulation.metrics`), None when not reached.
+#: The metrics a run tracking a plan adds (:mod:`deltactl.simulation.metrics`), None unreached.
 PLAN_METRIC_KEYS = ("place_error_m", "pick_error_m")
 #: Largest number of samples kept for the figure of a long run (every k-th sample).
 FIGURE_SAMPLES = 100_000
@@ -43,7 +43,8 @@ def run_record(res, provenance):
     """The content of ``metrics.json``: the metrics, completeness, provenance and every option used."""
     rec = {k: (None if isinstance(v, float) and math.isnan(v) else v)
            for k, v in ((k, res.metrics.get(k)) for k in METRIC_KEYS)}
-    rec.update({k: res.metrics[k] for k in PLAN_METRIC_KEYS if k in res.metrics})  # a run tracking a plan
+    # a run tracking a plan
+    rec.update({k: res.metrics[k] for k in PLAN_METRIC_KEYS if k in res.metrics})
     rec["complete"] = res.complete
     if not res.complete:
         rec["message"] = res.message

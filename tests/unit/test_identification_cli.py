@@ -64,8 +64,8 @@ def test_identify_writes_the_conventions_layout(tmp_path, capsys, trajectory):
     assert list(rec["parameters"]) == list(PHYSICAL_NAMES) and rec["validation_rms_Nm"] is None
     assert rec["base_parameters"]["coulomb_friction"]["value"] == pytest.approx(0.3, rel=0.01)
     assert rec["parameters"]["m2"] == pytest.approx(ROBOT.m2, rel=0.02)
-    assert {p.name for p in (tmp_path / "id").iterdir()} == {"identified.json", "identified.md", "figure.png",
-                                                              "robot.toml"}
+    assert {p.name for p in (tmp_path / "id").iterdir()} == {
+        "identified.json", "identified.md", "figure.png", "robot.toml"}
     assert "rod_inertia" in out and "uniform rods" in (tmp_path / "id" / "identified.md").read_text()
     assert main(["report", str(tmp_path / "id")]) == 0 and (tmp_path / "id" / "report.html").is_file()
     capsys.readouterr()
@@ -128,14 +128,16 @@ def test_the_fourier_trajectory_runs_as_a_platform_path(trajectory):
 
 
 def test_identify_writes_a_robot_file_of_the_identified_robot(tmp_path, capsys, trajectory):
-    """robot.toml reloads; its base parameters are the identified ones; the rest is the robot given."""
+    """robot.toml reloads; its base parameters are the identified ones; the rest, the robot's."""
     from deltactl.contract import base_matrix, regressor_values
     from deltactl.simulation.robot_spec import robot_preset
 
     given = tmp_path / "given.toml"
-    given.write_text('preset = "paper"\ntorque_limit = 50\n[sensing]\nmode = "sampled"\ndelay = 1\n')
+    given.write_text('preset = "paper"\ntorque_limit = 50\n[sensing]\nmode = "sampled"\n'
+                     "delay = 1\n")
     log = write_log(tmp_path / "log.csv", *synthetic(trajectory))
-    code, out, err = cli(capsys, log, "--out", tmp_path / "id", "--torques", "sampled", "--robot", given)
+    code, out, err = cli(capsys, log, "--out", tmp_path / "id", "--torques", "sampled", "--robot",
+                         given)
     assert code == 0, err
     assert "robot.toml" in out
     rec = json.loads((tmp_path / "id" / "identified.json").read_text())
@@ -145,7 +147,8 @@ def test_identify_writes_a_robot_file_of_the_identified_robot(tmp_path, capsys, 
     assert np.allclose(base_matrix(p.L1, p.L2) @ regressor_values(p), beta, rtol=1e-12, atol=1e-12)
     assert p.I2 == pytest.approx(p.m2 * p.L2 ** 2 / 12, rel=1e-12)  # the split: uniform rods
     g = robot_preset(str(given))
-    assert p == dataclasses.replace(g.params, **{n: getattr(p, n) for n in PHYSICAL_NAMES}, payload=0.0)
+    identified = {n: getattr(p, n) for n in PHYSICAL_NAMES}
+    assert p == dataclasses.replace(g.params, **identified, payload=0.0)
     assert (ident.sensing, ident.mode, p.torque_limit) == (g.sensing, "sampled", 50.0)
     assert p.coulomb_friction == pytest.approx(ROBOT.coulomb_friction, rel=0.05)
     assert p.damping == pytest.approx(ROBOT.damping, rel=0.1)

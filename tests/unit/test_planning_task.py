@@ -24,7 +24,8 @@ def test_the_standard_cycle_is_centred_on_each_robots_working_plane():
         assert math.isinf(task.limits.speed) and math.isinf(task.limits.jerk)
     assert "estimate" in make_task("paper").torque_limit_source
     t = make_task("industrial", payload=1.5, torque_limit=300, speed_limit=6, jerk_limit=1e4)
-    assert t.params.payload == 1.5 and t.limits.torque == 240 and t.limits.speed == 6 and t.limits.jerk == 1e4
+    assert t.params.payload == 1.5 and t.limits.torque == 240
+    assert t.limits.speed == 6 and t.limits.jerk == 1e4
     assert t.torque_limit_source == "given"
 
 
@@ -75,8 +76,10 @@ def test_a_torque_limit_that_cannot_hold_the_payload_at_rest_is_refused(paper):
     need = np.max(np.abs(robot.equilibrium_torque(path.sample(4001))))  # the static torque along the path
     assert need > np.max(np.abs(robot.equilibrium_torque(task.pick)))
     with pytest.raises(InvalidInput, match="cannot hold") as err:
-        check_task(robot, make_task("paper", payload=1.0, torque_limit=0.99 * need, torque_margin=0))
+        check_task(robot, make_task("paper", payload=1.0, torque_limit=0.99 * need,
+                                    torque_margin=0))
     assert f"{need:.3g} N m" in str(err.value)
-    check_task(robot, make_task("paper", payload=1.0, torque_limit=1.01 * need, torque_margin=0))  # just enough
+    # just enough to hold it
+    check_task(robot, make_task("paper", payload=1.0, torque_limit=1.01 * need, torque_margin=0))
     with pytest.raises(InvalidInput, match="--torque-margin"):  # but not with 20 % of it kept free
         check_task(robot, make_task("paper", payload=1.0, torque_limit=1.01 * need))
