@@ -115,8 +115,8 @@ def test_the_optimal_cycle_is_faster_than_both_baselines(measured):
 
 
 def test_speed_and_jerk_limits_hold_at_every_sample():
-    free = planned("optimal")
-    plan = planned("optimal", speed_limit=12.0, jerk_limit=2e5)
+    free = planned("optimal", torque_margin=0.0)  # at the torque limit, where the rate limit binds
+    plan = planned("optimal", speed_limit=12.0, jerk_limit=2e5, torque_margin=0.0)
     _, _, _, dth, ddth, _ = _samples(plan)
     assert np.max(np.abs(dth)) <= 12.0 and np.max(np.abs(_samples(free)[3])) > 15  # the limit binds
     assert np.max(np.abs(np.diff(ddth, axis=0))) * 1e3 <= 2e5
