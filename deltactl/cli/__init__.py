@@ -28,6 +28,7 @@ def _parser():
     from deltactl.cli import identify as identify_commands
     from deltactl.cli import mjcf as mjcf_command
     from deltactl.cli import plan as plan_command
+    from deltactl.cli import robot as robot_command
     from deltactl.cli import run as run_commands
     from deltactl.cli import sweep as sweep_command
     from deltactl.cli import visual
@@ -41,6 +42,7 @@ def _parser():
     mjcf_command.add_parser(sub)
     identify_commands.add_parsers(sub)
     plan_command.add_parser(sub)
+    robot_command.add_parser(sub)
     return ap
 
 
@@ -65,6 +67,10 @@ def _dispatch(args, stdout, stderr):
         from deltactl.cli.plan import run
 
         return run(args, stdout, stderr)
+    if args.command == "robot":
+        from deltactl.cli.robot import run
+
+        return run(args, stdout, stderr)
     if args.command == "export-mjcf":
         from deltactl.cli.mjcf import run
 
@@ -73,10 +79,11 @@ def _dispatch(args, stdout, stderr):
 
 
 #: What each command writes (the argument naming it): the one-writer lock is held on it while the
-#: command runs.  ``animate`` and ``report`` write into DIR (``animate --out`` elsewhere too).
+#: command runs.  ``animate`` and ``report`` write into DIR (``animate --out`` elsewhere too);
+#: ``robot show`` writes nothing but its standard output.
 WRITES = {"simulate": ("out",), "compare": ("out",), "sweep": ("out",), "plan": ("out",),
           "identify": ("out",), "excite": ("out",), "export-mjcf": ("out",),
-          "animate": ("dir", "out"), "report": ("dir",)}
+          "animate": ("dir", "out"), "report": ("dir",), "robot": ()}
 
 
 def _locked_dispatch(args, stdout, stderr):
@@ -117,7 +124,7 @@ def _signals_unwind():
 def _user_paths(args):
     """Paths the user named on the command line (an OSError on one of them is the user's to fix)."""
     out = []
-    for key in ("out", "trajectory", "log", "validate", "dir"):
+    for key in ("out", "trajectory", "log", "validate", "dir", "robot", "model"):
         v = getattr(args, key, None)
         if v:
             out += {os.path.abspath(v), os.path.realpath(v)}

@@ -29,10 +29,9 @@ _RESULT_FILES = ("trajectory.csv", "samples.csv", "figure.png")
 
 
 def _robot_options(p, what):
-    from deltactl.simulation.presets import PRESETS
-
-    p.add_argument("--robot", choices=tuple(PRESETS), default="paper",
-                   help=f"the robot whose {what} (default paper; industrial: the Autonox24 RL5 Delta)")
+    p.add_argument("--robot", default="paper", metavar="NAME|FILE",
+                   help=f"the robot whose {what}: a preset (paper, default; industrial: the "
+                        "Autonox24 RL5 Delta) or a robot file (TOML; deltactl robot show)")
     p.add_argument("--robot-param", action="append", default=[], metavar="NAME=VALUE",
                    help="change one of the robot's parameters (repeatable)")
     p.add_argument("--force", action="store_true", help="replace an existing output")
@@ -71,12 +70,20 @@ def add_parsers(sub):
     _robot_options(i, "geometry and drive are used")
 
 
-def _robot(args):
-    from deltactl.cli.options import robot_params
-    from deltactl.model.delta import Delta
-    from deltactl.simulation.presets import preset
+def _preset(args):
+    """``--robot``'s preset with ``--robot-param``'s changes."""
+    import dataclasses
 
-    return Delta(robot_params(args.robot_param, base=preset(args.robot).params))
+    from deltactl.cli.options import robot_params, robot_preset
+
+    pre = robot_preset(args.robot)
+    return dataclasses.replace(pre, params=robot_params(args.robot_param, base=pre.params))
+
+
+def _robot(args):
+    from deltactl.model.delta import Delta
+
+    return Delta(_preset(args).params)
 
 
 def _excite(args, stdout, stderr):
@@ -115,19 +122,24 @@ def _identify(args, stdout, stderr):
     from deltactl.identification.estimate import identify
     from deltactl.identification.logs import DEFAULT_CUTOFF, read_log
     from deltactl.identification.output import IDENTIFY_LAYOUT, write_identification
+    from deltactl.model.delta import Delta
     from deltactl.progress import Progress
 
     StagedFolder(Path(args.out), IDENTIFY_LAYOUT).check(args.force)  # before any work
     cutoff = DEFAULT_CUTOFF if args.cutoff is None else args.cutoff
-    robot, say = _robot(args), Progress("identify", stderr).stage
+    pre = _preset(args)
+    robot, say = Delta(pre.params), Progress("identify", stderr).stage
     say(f"reading {args.log}" + (f" and {args.validate}" if args.validate else ""))
     log = read_log(args.log, cutoff)
     validate = read_log(args.validate, cutoff) if args.validate else None
     say("filtering and weighted least squares")
     ident = identify(log, robot, validate=validate, cutoff=cutoff, held=args.torques == "held")
-    say("writing identified.json, identified.md and the figure")
-    dest = write_identification(args.out, ident, log, validate, args.robot, force=args.force)
-    print(f"identified: {dest / 'identified.json'}, identified.md, figure.png", file=stdout)
+    say("writing identified.json, identified.md, the figure and robot.toml")
+    dest = write_identification(args.out, ident, log, validate, args.robot, force=args.force,
+                                robot=pre)
+    more = (", robot.toml" if (dest / "robot.toml").exists()
+            else " (no robot.toml: see identified.md)")
+    print(f"identified: {dest / 'identified.json'}, identified.md, figure.png{more}", file=stdout)
     for name, e in ident.base_parameters().items():
         print(f"  {name:17s} {e['value']:12.6g} ± {e['std']:.3g}", file=stdout)
     val = "" if ident.validation_rms is None else f", validation RMS {ident.validation_rms:.4g} N m"

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from deltactl._version import __version__
-from deltactl.cli.options import GAIN_OPTIONS, SENSING_OPTIONS, robot_params
+from deltactl.cli.options import GAIN_OPTIONS, SENSING_OPTIONS, robot_params, robot_preset
 from deltactl.control.controllers import CONTROLLERS, PAPER_CONTROLLERS, make_controller
 from deltactl.errors import InvalidInput, SimulationDiverged
 from deltactl.fileio import StagedFolder
@@ -88,12 +88,10 @@ def _setup(args, names):
     """Validate every option, then build the robot, the horizon, the controllers and the run's conditions."""
     from deltactl.model.delta import Delta
     from deltactl.simulation.horizon import Horizon
-    from deltactl.simulation.presets import preset
-
-    pre = preset(args.robot)
+    pre = robot_preset(args.robot)
     ctrls = {n: make_controller(n, _gains(args, n, pre.gains.get(n, {}))) for n in names}
     params = robot_params(args.robot_param, base=pre.params)
-    model = pre.model_params(params, args.mismatch)
+    model = controllers_model(args, pre, params)
     traj = pre.trajectory
     if args.trajectory:
         from deltactl.simulation.trajectory_csv import CsvTrajectory
@@ -110,6 +108,21 @@ def _setup(args, names):
     return horizon, ctrls, model, dist, sensing
 
 
+def controllers_model(args, pre, params):
+    """The controllers' model: ``--model``'s robot file, or the preset's model of ``params`` x
+    ``--mismatch``.
+
+
+    Leaves ``args.mismatch`` as recorded: the factor used, or None with ``--model``.
+    """
+    if args.model is None:
+        args.mismatch = 1.3 if args.mismatch is None else args.mismatch
+        return pre.model_params(params, args.mismatch)
+    if args.mismatch is not None:
+        raise InvalidInput("--model gives the controllers' model: leave out --mismatch")
+    return robot_preset(args.model).params
+
+
 def provenance(robot):
     """What every ``metrics.json`` records of the code that made it."""
     man = robot.library.manifest
@@ -118,19 +131,23 @@ def provenance(robot):
             "versions": versions()}
 
 
-def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None):
+def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None,
+             model_file=None):
     """Run one controller into ``folder`` (streamed; its figure by ``figures``); return its result."""
-    from deltactl.simulation.runner import run_horizon
+    from deltactl.simulation.runner import checkpoints, run_horizon
 
     folder.mkdir(exist_ok=True)
     params = horizon.robot.params
     writer = RunWriter(folder, horizon.n_out + 1, params.torque_limit,
-                       commanded=np.isfinite(params.torque_limit) or bool(sensing and sensing.delay))
+                       commanded=np.isfinite(params.torque_limit)
+                       or bool(sensing and sensing.delay), checkpoints=checkpoints(horizon))
     try:
         res = run_horizon(horizon, ctrl, model, disturbance=dist, sink=writer, sensing=sensing)
     finally:
         writer.close()
     res.options["mismatch"] = mismatch
+    if mismatch is None:
+        res.options["model"] = model_file
     write_run_files(folder, res, prov, figures)
     return res
 
@@ -175,7 +192,7 @@ def run(args, stdout, stderr):
                 current = name
                 folder = staged.path / name if compare else staged.path
                 results[name] = res = _run_one(horizon, ctrls[name], model, dist, folder, prov, args.mismatch,
-                                               sensing, figures)
+                                               sensing, figures, args.model)
                 say(_line(name, res, staged.dest / name if compare else staged.dest))
             if compare:
                 current = "the comparison files"
