@@ -131,20 +131,22 @@ def _over_samples(f, m, shared):
 PIECE = 500
 
 
-def _in_pieces(loop_for, m, x0, mapped, shared):
+def _in_pieces(loop_for, m, x0, mapped, shared, rows=None):
     """Run ``m`` chained samples as calls of at most :data:`PIECE`, each starting where the last ended.
 
     ``loop_for(n)`` is the compiled chain of ``n`` samples (first input and output: the state);
     ``mapped`` are ``(array, columns per sample)`` pairs sliced per piece, ``shared`` the inputs
-    every sample takes whole.  Returns the chain's outputs over all ``m`` samples.
+    every sample takes whole.  Returns the state after the last sample and the chain's outputs
+    over all ``m`` samples, of the state only its first ``rows`` (all by default): a long delay
+    queue in the state would otherwise be kept for every sample.
     """
     x, pieces = x0, []
     for start in range(0, m, PIECE):
         n = min(PIECE, m - start)
         outs = loop_for(n)(x, *[a[:, start * w:(start + n) * w] for a, w in mapped], *shared)
-        x = outs[0][:, -1]
-        pieces.append(outs)
-    return pieces[0] if len(pieces) == 1 else [np.hstack(o) for o in zip(*pieces)]
+        x = outs[0][:, -1].copy()
+        pieces.append([outs[0][:rows].copy() if rows else outs[0], *outs[1:]])
+    return x, pieces[0] if len(pieces) == 1 else [np.hstack(o) for o in zip(*pieces)]
 
 
 class _Engine:
@@ -162,9 +164,7 @@ class _Engine:
 class ContinuousCompiled(_Engine):
     """The law inside the ODE; chunks run as buffered calls of the chained blocks (:func:`_in_pieces`)."""
 
-    def _loop(self, m):
-        k = self.horizon.k_out
-
+    def _loop(self, k, m):
         def build():
             from deltactl.model.library import BufferedFunction
 
@@ -174,18 +174,18 @@ class ContinuousCompiled(_Engine):
         return self.lib.cached(("continuous", self.controller, k, m), build)
 
     def run(self, S, chunk, d, inputs):
-        k, ref = self.horizon.k_out, chunk.ref
+        k, ref = chunk.k, chunk.ref
         mapped = [(ref[:, :-1], 2 * k), (ref[:, 2 * k::2 * k], 1), (d[:, :-1], 2 * k), (d[:, 2 * k::2 * k], 1)]
         shared = [inputs.p, inputs.p_hat, inputs.gains, np.array([self.horizon.h]), np.array([inputs.limit])]
-        Xs, us = _in_pieces(self._loop, chunk.samples, S, mapped, shared)
-        return Xs[:, -1], Xs.T, us.T
+        S, (Xs, us) = _in_pieces(lambda n: self._loop(k, n), chunk.samples, S, mapped, shared)
+        return S, Xs.T, us.T
 
 
 class ContinuousPython(_Engine):
     """The law inside the ODE; a Python loop over the compiled single steps (reference)."""
 
     def run(self, S, chunk, d, inputs):
-        step, k, h = self.lib[f"step_{self.controller}"], self.horizon.k_out, self.horizon.h
+        step, k, h = self.lib[f"step_{self.controller}"], chunk.k, self.horizon.h
         Xs, us = np.empty((chunk.samples, self.nx)), np.empty((chunk.samples, 3))
         X = S
         for j in range(chunk.samples * k):
@@ -226,8 +226,8 @@ class _Sampled(_Engine):
         """The angle noise of a chunk's periods (3, periods), or None without measurement."""
         if not self.measured:
             return None
-        k, n_sub = self.horizon.k_out, self.horizon.n_sub  # chunks hold whole periods (Horizon.unit)
-        return self.sensing.noise_for(chunk.first * k // n_sub, chunk.samples * k // n_sub)
+        n_sub = self.horizon.n_sub  # chunks hold whole periods (Horizon.unit, Horizon.piece)
+        return self.sensing.noise_for(chunk.step0 // n_sub, chunk.samples * chunk.k // n_sub)
 
 
 def _quantise(a, res):
@@ -301,7 +301,7 @@ class SampledCompiled(_Sampled):
 
     def run(self, S, chunk, d, inputs):
         horizon = self.horizon
-        n_sub, k = horizon.n_sub, horizon.k_out
+        n_sub, k = horizon.n_sub, chunk.k
         periods = chunk.samples * k // n_sub
         step2 = 2 * n_sub
         every_step = k % n_sub != 0
@@ -311,18 +311,17 @@ class SampledCompiled(_Sampled):
         shared = [inputs.p, inputs.p_hat, inputs.gains, np.array([horizon.h]), np.array([inputs.limit])]
         if self.measured:
             shared.append(np.array([inputs.resolution, inputs.pole]))
-        out = _in_pieces(lambda n: self._loop(n, every_step), periods, S, mapped, shared)
-        Sp, up = out[0].T, out[1].T
-        Xp, nx = Sp[:, :self.nx], self.nx
+        S_end, out = _in_pieces(lambda n: self._loop(n, every_step), periods, S, mapped, shared, self.nx)
+        Xp, up, nx = out[0].T, out[1].T, self.nx
         if not every_step:
             every = k // n_sub
-            return Sp[-1], Xp[every - 1::every], up[::every]
+            return S_end, Xp[every - 1::every], up[::every]
         j = np.arange(chunk.samples) * k + k - 1  # the step each output sample ends
         q = j // n_sub
         z_start = np.vstack([np.asarray(S)[None, 6:nx], Xp[:-1, 6:]])  # controller state during each period
         z = np.where((j % n_sub == n_sub - 1)[:, None], Xp[q, 6:], z_start[q])
         Xs = np.hstack([out[2].T[j], z])
-        return Sp[-1], Xs, up[(np.arange(chunk.samples) * k) // n_sub]
+        return S_end, Xs, up[(np.arange(chunk.samples) * k) // n_sub]
 
 
 class SampledPython(_Sampled):
@@ -338,7 +337,7 @@ class SampledPython(_Sampled):
     def run(self, S, chunk, d, inputs):
         horizon, nx = self.horizon, self.nx
         ctrl, plant = self.lib[f"control_{self.controller}"], self.lib["plant_step"]
-        n_sub, k, h = horizon.n_sub, horizon.k_out, horizon.h
+        n_sub, k, h = horizon.n_sub, chunk.k, horizon.h
         noise = self.noise(chunk)
         Xs, us = np.empty((chunk.samples, nx)), np.empty((chunk.samples, 3))
         S = np.asarray(S, float).copy()

@@ -6,7 +6,9 @@ workspace and the singularities before any run, and hands the engines the
 reference and the disturbance chunk by chunk at the RK4 stage times ``j h / 2``.
 Short horizons keep their reference in memory (computed once for every controller,
 model and sample of a sweep); long ones recompute it per chunk, so memory stays
-bounded by the chunk, not the duration.
+bounded by the chunk, not the duration.  An output sample longer than a chunk is split:
+its chunks (pieces) carry the state across, and only the first one's row is an output sample,
+so memory stays bounded whatever the output rate and the step.
 """
 
 import dataclasses
@@ -14,18 +16,23 @@ import math
 
 import numpy as np
 
-from deltactl.contract import paper_disturbance
+from deltactl.contract import BLOCK_STEPS, paper_disturbance
 from deltactl.errors import InvalidInput, InvalidType
 from deltactl.model.delta import Delta
 from deltactl.simulation.joint_reference import joint_reference
 from deltactl.simulation.trajectories import as_trajectory
 from deltactl.validation import choice, positive, real
 
-__all__ = ["Horizon", "Chunk", "MODES", "CHUNK_STEPS", "CACHE_STAGES", "MAX_STEPS"]
+__all__ = ["Horizon", "Chunk", "MODES", "CHUNK_STEPS", "ROW_STEPS", "UNALIGNED_STEPS", "CACHE_STAGES", "MAX_STEPS"]
 
 MODES = ("continuous", "sampled")
 #: RK4 steps per chunk (about, rounded to whole output samples and control periods).
 CHUNK_STEPS = 20000
+#: Most RK4 steps in a chunk (sampled mode) when output samples do not fall on control periods
+#: and so cannot be split: chunks then hold whole meetings of both grids.
+UNALIGNED_STEPS = 200_000
+#: RK4 steps per row of the pieces of a split output sample (see ``Horizon.piece``).
+ROW_STEPS = 10
 #: A horizon keeps its reference in memory when it has at most this many stage times.
 CACHE_STAGES = 400_001
 #: Largest number of RK4 steps a horizon counts exactly (float64 integers).
@@ -46,14 +53,14 @@ def _steps(name, value, step):
 
 @dataclasses.dataclass
 class Chunk:
-    """A stretch of consecutive output samples and the inputs the engines need for it.
+    """A stretch of consecutive output samples, or a piece of one, and the inputs the engines need.
 
     Attributes
     ----------
     first : int
-        Index of its first output sample.
+        Index of its first output sample (the one it is a piece of, for a piece).
     samples : int
-        Output samples in it; ``steps = samples * k_out`` RK4 steps.
+        Rows in it, each ``k`` RK4 steps: ``steps = samples * k``.
     ref : (9, 2 steps / stride + 1) column-major
         The joint reference (:data:`deltactl.contract.REFERENCE`) at every ``stride``-th stage
         time of its steps: all of them in continuous mode (the law runs at every RK4 stage),
@@ -64,6 +71,14 @@ class Chunk:
         The desired platform point at its output samples and at its end.
     stride : int
         Stage times (half steps) between two columns of ``ref``.
+    k : int
+        RK4 steps per row: ``k_out``, or the length of a piece of an output sample.
+    step0 : int
+        Index of its first RK4 step in the horizon.
+    outputs : int
+        How many of its first rows are output samples: all of them, or for the pieces of a split
+        sample 1 in the first piece and 0 in the others (their rows only carry the state and the
+        divergence check to the next piece).
     """
 
     first: int
@@ -72,6 +87,9 @@ class Chunk:
     t: np.ndarray
     x_samples: np.ndarray
     stride: int = 1
+    k: int = 0
+    step0: int = 0
+    outputs: int = 0
 
     def ref_at(self, half_steps):
         """The reference columns at stage indices ``half_steps`` (multiples of ``stride``)."""
@@ -128,6 +146,7 @@ class Horizon:
                 raise InvalidInput(f"duration={self.duration:g} s must be a whole number of {what} periods "
                                    f"(1/{what}_rate = {1 / rate:g} s)")
         self.n_out = self.n // self.k_out
+        self._check_unit()
         self.trajectory = as_trajectory(trajectory)
         self._chunks = None
         self._checked = False
@@ -141,30 +160,69 @@ class Horizon:
 
     @property
     def chunk_samples(self):
-        """Output samples per chunk."""
+        """Output samples per chunk (1 when samples are split into pieces, :attr:`piece`)."""
         per = max(1, CHUNK_STEPS // self.unit) * self.unit
         return per // self.k_out
+
+    @property
+    def piece(self):
+        """``(rows, steps per row)`` of the pieces of a split output sample, or None (whole samples).
+
+        An output sample longer than :data:`CHUNK_STEPS` runs as pieces of at most that many
+        steps, in rows of about :data:`ROW_STEPS` (whole control periods, or whole blocks), as
+        fast as a run with that many steps per output sample.
+        """
+        if self.unit <= CHUNK_STEPS or self.k_out % self.n_sub:
+            return None
+        grain = self.n_sub if self.mode == "sampled" else BLOCK_STEPS if CHUNK_STEPS >= BLOCK_STEPS else 1
+        row = max(1, min(ROW_STEPS, CHUNK_STEPS) // grain) * grain
+        return max(1, CHUNK_STEPS // row), row
+
+    def _check_unit(self):
+        """Refuse sampled timings whose smallest chunk would not fit in memory (see :attr:`piece`)."""
+        if self.unit <= CHUNK_STEPS or self.mode == "continuous":
+            return
+        if self.n_sub > CHUNK_STEPS:
+            raise InvalidInput(f"the control period 1/control_rate = {1 / self.control_rate:g} s is "
+                               f"{self.n_sub} RK4 steps of h = {self.h:g} s, more than the {CHUNK_STEPS} "
+                               "a run holds at once: raise control_rate or take a larger h")
+        if self.k_out % self.n_sub and self.unit > UNALIGNED_STEPS:
+            raise InvalidInput(f"the output period ({self.k_out} RK4 steps) and the control period "
+                               f"({self.n_sub} steps) meet only every {self.unit} steps, more than the "
+                               f"{UNALIGNED_STEPS} a run holds at once: make the output period a multiple "
+                               "of the control period")
 
     @property
     def stride(self):
         """Stage times between the reference's samples: 1 continuous, the control and output grid sampled."""
         return 2 * math.gcd(self.k_out, self.n_sub) if self.mode == "sampled" else 1
 
-    def _chunk(self, first, samples):
-        k, stride = self.k_out, self.stride
-        j0, j1 = 2 * first * k, 2 * (first + samples) * k
+    def _chunk(self, step0, steps, k, outputs=None):
+        stride = self.stride
+        j0, j1 = 2 * step0, 2 * (step0 + steps)
         t = self.t0 + np.arange(j0, j1 + 1) * (self.h / 2)
         ref = joint_reference(self.robot, self.trajectory, t[::stride])
-        return Chunk(first, samples, ref.stacked, t, ref.x[::2 * k // stride].copy(), stride)
+        return Chunk(step0 // self.k_out, steps // k, ref.stacked, t, ref.x[::2 * k // stride].copy(), stride,
+                     k, step0, steps // k if outputs is None else outputs)
 
     def chunks(self):
         """The chunks of the horizon, in order (from memory for a short horizon)."""
         if self._chunks is not None:
             yield from self._chunks
             return
-        per = self.chunk_samples
-        for first in range(0, self.n_out, per):
-            yield self._chunk(first, min(per, self.n_out - first))
+        k, piece = self.k_out, self.piece
+        if piece is None:
+            per = self.chunk_samples
+            for first in range(0, self.n_out, per):
+                yield self._chunk(first * k, min(per, self.n_out - first) * k, k)
+            return
+        rows, row = piece
+        for first in range(self.n_out):
+            s = 0
+            while s < k:  # pieces of ``rows`` rows, then of the rows left, then of the steps left
+                n, r = (rows, row) if k - s >= rows * row else ((k - s) // row, row) if k - s >= row else (1, k - s)
+                yield self._chunk(first * k + s, n * r, r, int(s == 0))
+                s += n * r
 
     def check_reference(self):
         """Compute the reference over the whole horizon (once), refusing an unusable trajectory."""
@@ -180,8 +238,20 @@ class Horizon:
 
     def reference_at_start(self):
         """The reference sample at t = 0 (9,)."""
-        first = next(iter(self._chunks)) if self._chunks else self._chunk(0, 1)
+        first = next(iter(self._chunks)) if self._chunks else self._chunk(0, self.n_sub, self.n_sub)
         return first.ref[:, 0].copy()
+
+    def reference_angles(self, most):
+        """The reference's joint angles (3, about ``most`` to ``2 most``) spread over the horizon (rad).
+
+        A short horizon takes every few of its stage times; a long one evaluates the reference at
+        ``most + 1`` evenly spaced times rather than keep all of its chunks.
+        """
+        if self._chunks is not None:
+            th = np.hstack([c.ref[0:3] for c in self._chunks])
+            return th[:, ::max(1, th.shape[1] // most)]
+        t = self.t0 + np.linspace(0.0, self.duration, most + 1)
+        return joint_reference(self.robot, self.trajectory, t).stacked[0:3]
 
     # -- disturbance ---------------------------------------------------------------------------------
     @staticmethod

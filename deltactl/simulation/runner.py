@@ -123,8 +123,7 @@ def _model_vector(p, p_hat):
 
 def _min_mass_eig(horizon, params):
     """Smallest eigenvalue of the plant's M_theta along the reference (kg m^2)."""
-    th = np.hstack([c.ref[0:3] for c in horizon.chunks()])
-    th = th[:, ::max(1, th.shape[1] // 400)]
+    th = horizon.reference_angles(400)
     M = horizon.robot.library.buffered("mass_matrix", th.shape[1])(th, params.as_vector())[0]
     M = M.reshape(3, th.shape[1], 3).transpose(1, 0, 2)
     return float(np.min(np.linalg.eigvalsh(M)))
@@ -226,7 +225,7 @@ def run_horizon(horizon, controller, model_params, disturbance=True, params=None
     X0 = np.concatenate([ref0[0:6], ctrl.initial_state(model_params)]) if initial is None else \
         _initial(initial, eng.nx)
     S = eng.initial(X0, ref0, inputs)
-    check, k, h, lim = _Divergence(lib, inputs.p), horizon.k_out, horizon.h, inputs.limit
+    check, h, lim = _Divergence(lib, inputs.p), horizon.h, inputs.limit
     wall, complete, diverged_at, message, last, kept = 0.0, True, None, "", None, 0
     for chunk in horizon.chunks():
         d = horizon.disturbance_at(chunk, func, scale)
@@ -236,16 +235,19 @@ def run_horizon(horizon, controller, model_params, disturbance=True, params=None
         wall += time.perf_counter() - t0
         starts = np.vstack([X_first[None, :], Xs[:-1]])
         bad, x, why = check.first_bad(starts, us)
-        keep = chunk.samples if bad is None else bad
-        kept += keep
-        idx = np.arange(keep)
-        sink.add(horizon.t0 + (chunk.first + idx) * k * h, starts[idx, :3], starts[idx, 3:6],
-                 chunk.ref_at(2 * k * idx)[0:3].T, x[idx], chunk.x_samples[idx], applied(us[idx], lim), us[idx])
+        if chunk.outputs:  # the rows of the output samples (the pieces of a split sample carry the state)
+            keep = chunk.outputs if bad is None else min(bad, chunk.outputs)
+            kept += keep
+            idx = np.arange(keep)
+            sink.add(horizon.t0 + (chunk.first + idx) * horizon.k_out * h, starts[idx, :3], starts[idx, 3:6],
+                     chunk.ref_at(2 * chunk.k * idx)[0:3].T, x[idx], chunk.x_samples[idx], applied(us[idx], lim),
+                     us[idx])
+            u_last = us[chunk.outputs - 1]
         if bad is not None:
-            complete, diverged_at = False, horizon.t0 + (chunk.first + bad) * k * h
+            complete, diverged_at = False, horizon.t0 + (chunk.step0 + bad * chunk.k) * h
             message = f"simulation diverged at t = {diverged_at:.4f} s ({why})"
             break
-        last = (chunk, us[-1])
+        last = (chunk, u_last)
     if complete:
         X, u_end, chunk = _final_sample(horizon, eng, lib, ctrl, S, last, inputs)
         bad, x, why = check.first_bad(X[None, :], u_end[None, :])

@@ -1,0 +1,114 @@
+"""Memory grows with the work, never with an option: each bound measured on a scaled-down case.
+
+The peak RSS checks run a snippet in a fresh interpreter after a small warm-up run (which
+loads the compiled model) and compare the peak resident set after the case with the one
+before it (``ru_maxrss``); ``make memory`` (bench/memory.py) runs the full-size cases.
+"""
+
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import deltactl.simulation.horizon as horizon_module
+from deltactl import simulate
+from deltactl.cli import main
+from deltactl.control.sensing import Sensing
+from deltactl.errors import InvalidInput
+from deltactl.simulation.horizon import Horizon
+
+WARM_UP = """
+import resource
+from deltactl import simulate
+def peak():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+simulate("ctc", duration=0.2, output_rate=5.0)
+base = peak()
+"""
+
+
+def peak_growth(code):
+    """Peak RSS growth (MB) of ``code`` run after :data:`WARM_UP` in a new interpreter."""
+    snippet = WARM_UP + textwrap.dedent(code) + "\nprint(peak() - base)\n"
+    out = subprocess.run([sys.executable, "-c", snippet], capture_output=True, text=True, check=True)
+    return float(out.stdout.split()[-1])
+
+
+# -- simulate: the output rate, the step, the control rate and the delay --------------------------------------
+
+def test_a_long_output_period_is_split_into_bounded_chunks(robot, monkeypatch):
+    monkeypatch.setattr(horizon_module, "CHUNK_STEPS", 70)
+    monkeypatch.setattr(horizon_module, "CACHE_STAGES", 1)
+    for mode in ("continuous", "sampled"):
+        h = Horizon(robot, duration=0.2, mode=mode, output_rate=10.0)  # 1000 steps per sample
+        chunks = list(h.chunks())
+        assert max(c.samples * c.k for c in chunks) <= 70
+        assert sum(c.samples * c.k for c in chunks) == h.n
+        assert [c.first for c in chunks if c.outputs] == list(range(h.n_out))
+
+
+@pytest.mark.parametrize("mode", ["continuous", "sampled"])
+def test_a_split_output_sample_gives_the_same_numbers(robot, mode, monkeypatch):
+    """Pieces of 20-step rows, 60 steps each, and a remainder: the same arithmetic in the same order."""
+    sensing = Sensing(noise=1e-4, delay=2, encoder_counts=2 ** 16) if mode == "sampled" else None
+    kw = dict(robot=robot, duration=0.2, mode=mode, output_rate=50.0, controller="nnsmc", sensing=sensing)
+    whole = simulate(**kw)
+    monkeypatch.setattr(horizon_module, "CHUNK_STEPS", 70)
+    monkeypatch.setattr(horizon_module, "ROW_STEPS", 20)
+    assert Horizon(robot, duration=0.2, mode=mode, output_rate=50.0).piece == (3, 20)
+    parts = simulate(**kw)
+    for name in ("t", "theta", "dtheta", "theta_d", "x", "x_d", "u", "u_cmd"):
+        np.testing.assert_array_equal(getattr(parts, name), getattr(whole, name), err_msg=name)
+
+
+def test_a_python_engine_run_in_pieces_gives_the_same_numbers(robot, monkeypatch):
+    kw = dict(robot=robot, duration=0.04, mode="sampled", output_rate=50.0, controller="ctc", engine="python")
+    whole = simulate(**kw)
+    monkeypatch.setattr(horizon_module, "CHUNK_STEPS", 70)
+    monkeypatch.setattr(horizon_module, "ROW_STEPS", 20)
+    parts = simulate(**kw)
+    np.testing.assert_array_equal(parts.theta, whole.theta)
+    np.testing.assert_array_equal(parts.u, whole.u)
+
+
+def test_a_long_output_period_runs_in_bounded_memory():
+    # 40,000 RK4 steps per output sample: 320 MB more in one chunk, 16 MB in pieces
+    growth = peak_growth('simulate("ctc", duration=4.0, output_rate=0.25)')
+    print(f"simulate, 4 s at 0.25 Hz output: peak RSS +{growth:.0f} MB")
+    assert growth < 60
+
+
+def test_a_long_delay_queue_is_not_kept_for_every_period():
+    # 1,000 periods of delay at 10 kHz: 960 MB more when the queue is kept per period, 126 MB without
+    growth = peak_growth("""
+        from deltactl.control.sensing import Sensing
+        from deltactl.errors import SimulationDiverged
+        try:
+            simulate("ctc", duration=2.0, mode="sampled", control_rate=1e4, sensing=Sensing(delay=1000))
+        except SimulationDiverged:
+            pass
+    """)
+    print(f"simulate, delay 1000 periods at 10 kHz: peak RSS +{growth:.0f} MB")
+    assert growth < 300
+
+
+def test_a_control_period_longer_than_a_chunk_is_refused(robot, capsys, tmp_path):
+    with pytest.raises(InvalidInput, match="control period.*RK4 steps"):
+        Horizon(robot, duration=10.0, mode="sampled", control_rate=0.2, output_rate=0.2)
+    code = main(["simulate", "--controller", "ctc", "--duration", "10", "--mode", "sampled",
+                 "--control-rate", "0.2", "--output-rate", "0.2", "--out", str(tmp_path / "X")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "raise control_rate or take a larger h" in err[0], err
+    assert not (tmp_path / "X").exists()
+
+
+def test_output_samples_off_the_control_grid_that_meet_too_rarely_are_refused(robot, monkeypatch):
+    monkeypatch.setattr(horizon_module, "CHUNK_STEPS", 70)
+    monkeypatch.setattr(horizon_module, "UNALIGNED_STEPS", 140)
+    # 7 and 30 steps meet every 210 steps, more than 140: refused; 7 and 20 every 140: run whole
+    with pytest.raises(InvalidInput, match="meet only every 210 steps"):
+        Horizon(robot, duration=0.21, mode="sampled", control_rate=1 / 3e-3, output_rate=1 / 7e-4)
+    h = Horizon(robot, duration=0.14, mode="sampled", control_rate=1 / 2e-3, output_rate=1 / 7e-4)
+    assert h.piece is None and max(c.samples * c.k for c in h.chunks()) == 140
