@@ -70,7 +70,7 @@ class Delta:
             if arr.shape[0] != n or b != batch:
                 raise InvalidInput(f"{nm} has shape {arr.shape if b else (3,)}, "
                                  f"which does not match {names[0]}'s")
-        f = self.library.mapped(name, n)
+        f = self.library.buffered(name, n)  # maps of bounded sizes (deltactl.model.blocks)
         outs = f(*[a.T for a, _ in states], self._p)
         outs = outs if isinstance(outs, (tuple, list)) else [outs]
         res = []

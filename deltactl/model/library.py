@@ -36,6 +36,7 @@ import numpy as np
 from deltactl._sources import source_hash
 from deltactl.contract import contract_mismatch
 from deltactl.errors import GeneratedCodeError, InvalidInput
+from deltactl.model.blocks import Blocked, LRUCache
 
 __all__ = ["Library", "load_library", "model_function", "build_shared_library", "BufferedFunction", "CFLAGS",
            "GeneratedCodeError"]
@@ -190,7 +191,7 @@ class Library:
         c_file = gen / f"{name}.c"
         self.c_sha256 = _sha256(c_file)
         self.path = build_shared_library(c_file)
-        self._functions, self._cache = {}, {}
+        self._functions, self._cache = {}, LRUCache()
         self._derivatives = {}
         try:
             for fname in functions:
@@ -222,12 +223,8 @@ class Library:
                         f"(library {self.path}); run `make derive` and rebuild")
 
     def cached(self, key, build):
-        """A derived object (a mapped function, a composed loop) built once per ``key`` for this library."""
-        if key not in self._cache:
-            if len(self._cache) > 256:
-                self._cache.clear()
-            self._cache[key] = build()
-        return self._cache[key]
+        """A derived object (a mapped function, a composed loop) built once per ``key``, the last 256 kept."""
+        return self._cache.get(key, build)
 
     def mapped(self, name, n):
         """``self[name]`` mapped over ``n`` columns, cached (building a map costs more than a small call).
@@ -245,8 +242,10 @@ class Library:
         return self.cached(("map", name, n), build)
 
     def buffered(self, name, n):
-        """A :class:`BufferedFunction` of ``self[name]`` mapped over ``n`` columns, cached."""
-        return self.cached(("buffered", name, n), lambda: BufferedFunction(self.mapped(name, n)))
+        """``self[name]`` over ``n`` columns, as cached :class:`BufferedFunction` maps of bounded sizes."""
+        f = self._functions[name]
+        return Blocked(lambda m: self.cached(("buffered", name, m), lambda: BufferedFunction(self.mapped(name, m))),
+                       n, [i for i in range(f.n_in()) if f.name_in(i) in SHARED_INPUTS])
 
     def batched(self, name, n):
         """A callable evaluating ``name`` over ``n`` columns through ``name_batch`` where it exists, cached.
@@ -254,7 +253,7 @@ class Library:
         ``name_batch`` runs :data:`deltactl.contract.BATCH` columns per call in C; the
         remainder goes through ``name`` itself.  Outputs as :class:`BufferedFunction`'s.
         """
-        return self.cached(("batched", name, n), lambda: _Batched(self, name, n))
+        return _Batched(self, name, n)
 
     def __getitem__(self, name):
         return self._functions[name]
@@ -349,12 +348,13 @@ class _Batched:
         self.shared = {i for i in range(f.n_in()) if f.name_in(i) in SHARED_INPUTS}
         q, r = divmod(n, BATCH) if f"{name}_batch" in lib else (0, n)
         self.parts = []
-        if q:
-            fb = lib[f"{name}_batch"]
-            fq = fb if q == 1 else fb.map(f"{name}_batch_map{q}", "serial", q, sorted(self.shared), [])
-            self.parts.append((0, q * BATCH, BufferedFunction(fq)))
+        if q:  # maps of name_batch over bounded numbers of batches (see deltactl.model.blocks)
+            fb, shared = lib[f"{name}_batch"], sorted(self.shared)
+            fm = lambda m: BufferedFunction(fb if m == 1 else fb.map(f"{name}_bm{m}", "serial", m, shared, []))  # noqa
+            self.parts.append((0, q * BATCH, Blocked(lambda m: lib.cached(("batch", name, m), lambda: fm(m)), q,
+                                                     self.shared, BATCH)))
         if r:
-            self.parts.append((q * BATCH, n, BufferedFunction(lib.mapped(name, r))))
+            self.parts.append((q * BATCH, n, lib.buffered(name, r)))
 
     def __call__(self, *args):
         outs = [f(*[a if i in self.shared else np.asarray(a)[:, lo:hi] for i, a in enumerate(args)])

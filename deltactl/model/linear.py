@@ -14,6 +14,9 @@ differences:
 import casadi as ca
 import numpy as np
 
+from deltactl.model.blocks import Blocked
+from deltactl.model.library import BufferedFunction
+
 __all__ = ["linearization", "evaluate", "state_space", "STATE_NAMES", "INPUT_NAMES"]
 
 #: Names of the six states and three inputs (as python-control labels them).
@@ -51,7 +54,9 @@ def linearization(lib, n=1):
 def evaluate(lib, theta, dtheta, u, p):
     """``(A, B)`` at the states of the (N, 3) arrays ``theta``, ``dtheta``, ``u``: arrays (N, 6, 6), (N, 6, 3)."""
     n = theta.shape[0]
-    A, B = linearization(lib, n)(theta.T, dtheta.T, u.T, p)
+    maps = Blocked(lambda m: lib.cached(("linearize_buffered", m), lambda: BufferedFunction(linearization(lib, m))),
+                   n, [3])  # maps of bounded sizes, whatever the number of states
+    A, B = maps(theta.T, dtheta.T, u.T, p)
     A, B = np.asarray(A, float), np.asarray(B, float)
     return A.reshape(6, n, 6).transpose(1, 0, 2), B.reshape(6, n, 3).transpose(1, 0, 2)
 

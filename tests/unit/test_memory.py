@@ -112,3 +112,50 @@ def test_output_samples_off_the_control_grid_that_meet_too_rarely_are_refused(ro
         Horizon(robot, duration=0.21, mode="sampled", control_rate=1 / 3e-3, output_rate=1 / 7e-4)
     h = Horizon(robot, duration=0.14, mode="sampled", control_rate=1 / 2e-3, output_rate=1 / 7e-4)
     assert h.piece is None and max(c.samples * c.k for c in h.chunks()) == 140
+
+
+# -- batches of the model's functions: maps of bounded sizes, a bounded cache ---------------------------------
+
+def test_batches_of_any_length_use_a_bounded_set_of_maps(robot):
+    from deltactl.model.blocks import MAP_BLOCK, segments
+
+    th = np.tile([[0.1, 0.2, 0.3]], (3000, 1))
+    for n in range(1, 3000, 37):
+        robot.mass_matrix(th[:n])
+    sizes = {k[2] for k in robot.library._cache._items if k[:2] == ("buffered", "mass_matrix")}
+    assert sizes <= {MAP_BLOCK >> i for i in range(11)}
+    assert [hi - lo for lo, hi in segments(3 * MAP_BLOCK + 5)] == [MAP_BLOCK] * 3 + [4, 1]
+
+
+def test_a_batch_in_blocks_equals_the_samples_one_by_one(robot, rng):
+    th = rng.uniform(-0.3, 0.6, (1024 + 512 + 7, 3))
+    M = robot.mass_matrix(th)
+    one = np.array([robot.mass_matrix(t) for t in th[[0, 1023, 1024, 1535, 1536, -1]]])
+    np.testing.assert_array_equal(M[[0, 1023, 1024, 1535, 1536, -1]], one)
+    A, B = robot.linearize(th[:1030], 0 * th[:1030], 0 * th[:1030])
+    np.testing.assert_array_equal(A[1029], robot.linearize(th[1029], 0 * th[0], 0 * th[0])[0])
+
+
+def test_the_library_cache_keeps_the_most_recent():
+    from deltactl.model.blocks import LRUCache
+
+    cache = LRUCache(3)
+    for k in "abcd":
+        cache.get(k, lambda k=k: k.upper())
+    cache.get("b", lambda: "rebuilt")
+    cache.get("e", lambda: "E")
+    assert len(cache) == 3 and list(cache._items) == ["d", "b", "e"]
+
+
+def test_many_batch_lengths_run_in_bounded_memory():
+    # 40 batches of 20,000 to 21,500 rows: 258 MB more with a map per length, 0 with bounded maps
+    growth = peak_growth("""
+        import numpy as np
+        from deltactl import Delta
+        robot, th = Delta(), np.tile([[0.1, 0.2, 0.3]], (22000, 1))
+        for k in range(40):
+            robot.mass_matrix(th[:20000 + 37 * k])
+    """)
+    print(f"mass_matrix, 40 batch lengths of ~20k rows: peak RSS +{growth:.0f} MB")
+    assert growth < 60
+
