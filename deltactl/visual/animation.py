@@ -59,6 +59,9 @@ FORMATS = (".gif", ".mp4", ".png")
 _DPI = 80
 _PANEL_PX = (640, 560)  # width, height of one panel (3-D view + torque bars), multiples of 16
 _TRAIL_POINTS = 400  # the travelled path drawn through at most this many samples (and the current one)
+_BLOCK = 10_000  # samples whose geometry is computed at once (for the axis limits)
+#: Most frames of one animation (a 300 s run at 30 frames/s has 9,001).
+MAX_FRAMES = 100_000
 
 
 def frame_times(duration, fps, speed):
@@ -67,8 +70,10 @@ def frame_times(duration, fps, speed):
     return np.arange(n) * (speed / fps)
 
 
-def robot_geometry(robot, theta):
+def robot_geometry(robot, theta, first=0):
     """Points to draw for joint angles ``theta`` (N, 3) rad, from the compiled model (all in m).
+
+    ``first`` is the index of ``theta``'s first row in the run (for the message of a bad sample).
 
     Returns
     -------
@@ -88,7 +93,7 @@ def robot_geometry(robot, theta):
     bad = ~np.all(np.isfinite(q), axis=1)
     if bad.any():
         i = int(np.argmax(bad))
-        raise InvalidInput(f"sample {i}: joint angles {np.round(theta[i], 6).tolist()} rad cannot close the "
+        raise InvalidInput(f"sample {first + i}: joint angles {np.round(theta[i], 6).tolist()} rad cannot close the "
                            "loops of this robot (trajectory.csv does not match the robot in metrics.json)")
     alpha = np.arange(3) * 2 * np.pi / 3
     er = np.column_stack([np.cos(alpha), np.sin(alpha), np.zeros(3)])
@@ -118,7 +123,7 @@ class _Panel:
     """One run's 3-D view and torque bars: artists made once, their data set per frame."""
 
     def __init__(self, fig, rects, run, geo, limits):
-        self.run, self.geo = run, geo
+        self.run, self.geo = run, geo  # geo: a _Geometry
         self.ax = ax = fig.add_axes(rects[0], projection="3d", proj_type="ortho", computed_zorder=False)
         ax.set_title(run.label, fontsize=14, fontweight="bold")
         ax.set_xlim(*limits[0])
@@ -130,19 +135,17 @@ class _Panel:
         ax.set_box_aspect((1, 1, 1), zoom=1.0)
         ax.view_init(elev=22, azim=-55)
         ax.tick_params(labelsize=8, pad=0)
-        B = geo["shoulders"]
+        B = geo.shoulders
         ax.plot(*_segments((B[0], B[1]), (B[1], B[2]), (B[2], B[0])), color=COLOURS["base"], lw=3, label="base")
         ax.plot(*run.x_d.T, ls="--", color=COLOURS["desired"], lw=1.0, label="desired path")
         self.trail, = ax.plot([], [], [], color=COLOURS["travelled"], lw=1.8, label="travelled path")
-        n = len(run.t)
-        self._trail_k = np.arange(0, n, max(1, -(-n // _TRAIL_POINTS)))  # the trail's samples
         legs = COLOURS["legs"]
         self.arms = Line3DCollection([], colors=legs, linewidths=4, capstyle="round")
         self.rods = Line3DCollection([], colors=[c for c in legs for _ in range(2)], linewidths=1.5)
         for c in (self.arms, self.rods):
             ax.add_collection3d(c, autolim=False)
         self.joints, = ax.plot([], [], [], ls="none", marker="o", ms=4, color="#202020")
-        self.platform = Poly3DCollection([geo["platform"][0]], facecolor=COLOURS["platform"],
+        self.platform = Poly3DCollection([geo.at(0)["platform"][0]], facecolor=COLOURS["platform"],
                                          edgecolor=COLOURS["platform"], linewidth=1.0, label="platform")
         ax.add_collection3d(self.platform)
         self.bax = bax = fig.add_axes(rects[1])
@@ -162,13 +165,13 @@ class _Panel:
 
     def update(self, k):
         """Show sample ``k`` of the run."""
-        g = self.geo
-        ks = np.append(self._trail_k[:np.searchsorted(self._trail_k, k)], k)
-        self.trail.set_data_3d(*g["x"][ks].T)
-        self.arms.set_segments(np.stack([g["shoulders"], g["elbows"][k]], axis=1))
-        self.rods.set_segments(g["rods"][k].reshape(6, 2, 3))
-        self.joints.set_data_3d(*np.concatenate([g["shoulders"], g["elbows"][k]]).T)
-        self.platform.set_verts([g["platform"][k]])
+        geo, g = self.geo, self.geo.at(k)
+        trail = geo.trail_x[:np.searchsorted(geo.trail_k, k)]
+        self.trail.set_data_3d(*np.concatenate([trail, g["x"]]).T)
+        self.arms.set_segments(np.stack([geo.shoulders, g["elbows"][0]], axis=1))
+        self.rods.set_segments(g["rods"][0].reshape(6, 2, 3))
+        self.joints.set_data_3d(*np.concatenate([geo.shoulders, g["elbows"][0]]).T)
+        self.platform.set_verts([g["platform"][0]])
         for bar, v in zip(self.bars, self.run.u[k]):
             bar.set_height(v)
 
@@ -178,11 +181,38 @@ class _Panel:
         return [self.trail, self.arms, self.rods, self.joints, self.platform, *self.bars]
 
 
+class _Geometry:
+    """What one run draws, computed sample by sample as frames need it (not kept for every sample).
+
+    Attributes: ``shoulders`` (3, 3); ``trail_k`` and ``trail_x``, the samples the travelled path
+    goes through and their platform points; ``lo``, ``hi`` the corners of the box holding every
+    drawn point of every sample (found block by block, which checks that every loop closes).
+    """
+
+    def __init__(self, robot, theta):
+        self.robot, self.theta = robot, theta
+        n = len(theta)
+        self.trail_k = np.arange(0, n, max(1, -(-n // _TRAIL_POINTS)))
+        self.lo, self.hi = np.full(3, np.inf), np.full(3, -np.inf)
+        for a in range(0, n, _BLOCK):
+            g = robot_geometry(robot, theta[a:a + _BLOCK], first=a)
+            pts = np.concatenate([g["rods"].reshape(-1, 3), g["elbows"].reshape(-1, 3), g["shoulders"]])
+            self.lo, self.hi = np.minimum(self.lo, pts.min(axis=0)), np.maximum(self.hi, pts.max(axis=0))
+        self.shoulders = g["shoulders"]
+        self.trail_x = robot_geometry(robot, theta[self.trail_k])["x"]
+        self._last = (None, None)
+
+    def at(self, k):
+        """:func:`robot_geometry` of sample ``k`` alone (arrays with one row)."""
+        if self._last[0] != k:
+            self._last = (k, robot_geometry(self.robot, self.theta[k:k + 1], first=k))
+        return self._last[1]
+
+
 def _limits(runs, geos):
     """Equal-scale cube (m) holding every drawn point of every run: ((x0, x1), (y0, y1), (z0, z1))."""
-    pts = np.concatenate([np.concatenate([g["rods"].reshape(-1, 3), g["elbows"].reshape(-1, 3),
-                                          g["shoulders"], r.x_d]) for r, g in zip(runs, geos)])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    lo = np.min([np.minimum(g.lo, r.x_d.min(axis=0)) for r, g in zip(runs, geos)], axis=0)
+    hi = np.max([np.maximum(g.hi, r.x_d.max(axis=0)) for r, g in zip(runs, geos)], axis=0)
     half = 0.52 * float(np.max(hi - lo))
     return tuple((c - half, c + half) for c in (lo + hi) / 2)
 
@@ -212,7 +242,7 @@ class Renderer:
         self.fig = Figure(figsize=(self.size[0] / _DPI, h / _DPI), dpi=_DPI)
         self.canvas = FigureCanvasAgg(self.fig)
         robots = {}
-        geos = [robot_geometry(robots.setdefault(r.params, Delta(r.params)), r.theta) for r in self.runs]
+        geos = [_Geometry(robots.setdefault(r.params, Delta(r.params)), r.theta) for r in self.runs]
         limits = _limits(self.runs, geos)
         n = len(self.runs)
         self.panels = [_Panel(self.fig, ([i / n, 0.0, 0.75 / n, 0.88],
@@ -315,18 +345,32 @@ def animate(folder, out=None, fps=30.0, speed=1.0, frame=None):
     folder = Path(folder)
     out = Path(out) if out is not None else folder / "animation.gif"
     _check_options(out, fps, speed, frame)
-    renderer = Renderer(find_runs(folder), speed=speed)
+    runs = find_runs(folder)
+    duration = max(float(r.t[-1]) for r in runs)
     if frame is not None:
-        if not (math.isfinite(frame) and 0 <= frame <= renderer.duration):
-            raise InvalidInput(f"--frame {frame}: give a time between 0 and {renderer.duration:g} s")
+        if not (math.isfinite(frame) and 0 <= frame <= duration):
+            raise InvalidInput(f"--frame {frame}: give a time between 0 and {duration:g} s")
         times = np.array([float(frame)])
     else:
-        times = frame_times(renderer.duration, fps, speed)
+        count = duration * fps / speed + 1
+        if not count <= MAX_FRAMES:
+            raise InvalidInput(f"--fps {fps:g} at --speed {speed:g} gives {count:.3g} frames for the {duration:g} s "
+                               f"run, more than {MAX_FRAMES}: raise --speed or lower --fps")
+        times = frame_times(duration, fps, speed)
+    renderer = Renderer(runs, speed=speed)
+    probe = [renderer.draw(t) for t in times[sorted({0, len(times) // 2, len(times) - 1})]]  # a GIF's palette
+    drawn = [0.0]
+
+    def frames():  # drawn one at a time as the encoder takes them
+        for t in times:
+            t0 = time.perf_counter()
+            f = renderer.draw(t)
+            drawn[0] += time.perf_counter() - t0
+            yield f
+
     t0 = time.perf_counter()
-    frames = [renderer.draw(t) for t in times]
-    draw_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    write_frames(frames, out, fps)
-    return AnimationInfo(out, len(frames), renderer.size, draw_s, time.perf_counter() - t0)
+    write_frames(frames(), out, fps, probe)
+    total = time.perf_counter() - t0
+    return AnimationInfo(out, len(times), renderer.size, drawn[0], total - drawn[0])
 
 

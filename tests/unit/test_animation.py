@@ -204,7 +204,7 @@ def test_a_failed_encode_leaves_the_old_file_whole(circle, tmp_path, monkeypatch
     out = tmp_path / "a.gif"
     out.write_bytes(b"previous animation")
 
-    def fail(frames, path, fps, ext):
+    def fail(frames, path, fps, ext, *probe):
         with open(path, "wb") as f:
             f.write(b"half a GIF")
         raise KeyboardInterrupt

@@ -159,3 +159,54 @@ def test_many_batch_lengths_run_in_bounded_memory():
     print(f"mass_matrix, 40 batch lengths of ~20k rows: peak RSS +{growth:.0f} MB")
     assert growth < 60
 
+
+# -- animate and report: frames stream to the encoder ---------------------------------------------------------
+
+def test_a_streamed_gif_decodes_to_every_drawn_frame(tmp_path):
+    from PIL import Image
+
+    from deltactl.visual import animation as anim
+    from tests.unit.test_animation import write_circle_run
+
+    run = write_circle_run(tmp_path / "run", duration=1.0, rate=100.0)
+    info = anim.animate(run, out=tmp_path / "a.gif", fps=5)
+    renderer = anim.Renderer(anim.find_runs(run))
+    times = anim.frame_times(renderer.duration, 5, 1.0)
+    rgb = [Image.fromarray(renderer.draw(t)).convert("RGB") for t in times]
+    probe = np.concatenate([np.asarray(rgb[i]) for i in (0, 3, 5)])
+    palette = Image.fromarray(probe).quantize(255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    with Image.open(info.path) as im:
+        assert im.n_frames == info.frames == len(times) == 6
+        for k, want in enumerate(rgb):
+            im.seek(k)
+            expected = np.asarray(want.quantize(palette=palette, dither=Image.Dither.NONE).convert("RGB"))
+            np.testing.assert_array_equal(np.asarray(im.convert("RGB")), expected, err_msg=f"frame {k}")
+
+
+def test_animating_a_long_run_streams_its_frames(tmp_path):
+    # 181 frames of 640 x 560: 260 MB more when they are kept, a few MB when streamed
+    from tests.unit.test_animation import write_circle_run
+
+    run = write_circle_run(tmp_path / "run", duration=6.0, rate=1000.0)
+    growth = peak_growth(f"""
+        from deltactl.visual.animation import animate
+        animate({str(run)!r}, out={str(tmp_path / "f.png")!r}, frame=0.0)
+        base = peak()
+        animate({str(run)!r}, out={str(tmp_path / "a.gif")!r}, fps=30)
+        animate({str(run)!r}, out={str(tmp_path / "a.mp4")!r}, fps=30)
+    """)
+    print(f"animate, 181 frames to GIF and MP4: peak RSS +{growth:.0f} MB")
+    assert growth < 60
+
+
+@pytest.mark.parametrize("args, words", [(["--fps", "50", "--speed", "1e-9"], "raise --speed or lower --fps"),
+                                         (["--fps", "1e300", "--speed", "1e-300", "--out", "a.mp4"], "frames")])
+def test_frame_counts_no_one_can_watch_are_refused(tmp_path, capsys, args, words):
+    from tests.unit.test_animation import write_circle_run
+
+    run = write_circle_run(tmp_path / "run", duration=1.0, rate=100.0)
+    args = [str(tmp_path / a) if a.endswith(".mp4") else a for a in args]
+    assert main(["animate", str(run), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
