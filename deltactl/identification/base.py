@@ -48,17 +48,16 @@ def evaluate(robot, name, *cols):
     m = min(CHUNK, max(1, n))
     f = robot.library.mapped(name, m)
     pad = (-n) % m
-    ins = [np.vstack([c, np.repeat(c[-1:], pad, axis=0)]).T if pad else c.T for c in cols]
-    outs = []
-    for k in range(0, n + pad, m):
-        res = f(*[np.ascontiguousarray(a[:, k:k + m]) for a in ins], robot.params.as_vector())
-        outs.append([np.asarray(o) for o in (res if isinstance(res, (tuple, list)) else [res])])
-    result = []
-    for j in range(len(outs[0])):
-        blocks = [o[j] for o in outs]
-        rows = blocks[0].shape[0]
-        arr = np.concatenate([b.reshape(rows, m, -1) for b in blocks], axis=1)  # (rows, N + pad, k)
-        result.append(arr.transpose(1, 0, 2)[:n])
+    result = None
+    for k in range(0, n + pad, m):  # each block straight into the result: no second copy of the whole
+        blk = [c[k:k + m] for c in cols]  # the last block padded with its last row
+        blk = [np.vstack([c, np.repeat(c[-1:], m - len(c), axis=0)]) if len(c) < m else c for c in blk]
+        res = f(*[np.ascontiguousarray(c.T) for c in blk], robot.params.as_vector())
+        blocks = [np.asarray(o) for o in (res if isinstance(res, (tuple, list)) else [res])]
+        if result is None:
+            result = [np.empty((n, b.shape[0], b.size // (b.shape[0] * m))) for b in blocks]
+        for r, b in zip(result, blocks):
+            r[k:k + m] = b.reshape(r.shape[1], m, -1).transpose(1, 0, 2)[:n - k]
     return result
 
 

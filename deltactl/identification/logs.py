@@ -69,11 +69,11 @@ def _header(path, line):
     return [names.index(c) for c in LOG_COLUMNS], len(names)
 
 
-def _cells(path, rows, cols, width, first_line):
+def _cells(path, rows, cols, width, line_numbers):
     """The columns ``cols`` of the data ``rows`` as floats, or a one-line error naming the line."""
     for k, row in enumerate(rows):
         if row.count(",") != width - 1:
-            raise InvalidInput(f"log {path}: line {first_line + k} has {row.count(',') + 1} cells, "
+            raise InvalidInput(f"log {path}: line {line_numbers[k]} has {row.count(',') + 1} cells, "
                                f"the header {width}")
     try:
         with warnings.catch_warnings():
@@ -86,9 +86,44 @@ def _cells(path, rows, cols, width, first_line):
                 try:
                     float(cells[c])
                 except ValueError:
-                    raise InvalidInput(f"log {path}: line {first_line + k} has a non-numeric value "
+                    raise InvalidInput(f"log {path}: line {line_numbers[k]} has a non-numeric value "
                                        f"{cells[c].strip()[:20]!r} in column {name}") from None
         raise
+
+
+#: Lines of a log parsed at once: a long log is read block by block, never held as text whole.
+READ_BLOCK = 50_000
+
+
+def _read_rows(path):
+    """``(data (N, 7) in LOG_COLUMNS order, line numbers (N,))`` of a log's samples, read block by block."""
+    header, blocks, numbers, rows, where = None, [], [], [], []
+
+    def flush():
+        blocks.append(_cells(path, rows, cols, width, where))
+        numbers.append(np.array(where))
+        rows.clear()
+        where.clear()
+
+    with open(path, encoding="utf-8-sig") as f:
+        for k, line in enumerate(f, start=1):
+            if not line.strip():
+                continue
+            if header is None:
+                header = line
+                cols, width = _header(path, line)
+                continue
+            rows.append(line)
+            where.append(k)
+            if len(rows) == READ_BLOCK:
+                flush()
+    if header is None:
+        raise InvalidInput(f"log {path} is empty; it needs a header {','.join(LOG_COLUMNS)} and samples")
+    if rows:
+        flush()
+    if not blocks:
+        raise InvalidInput(f"log {path} has a header but no samples")
+    return np.concatenate(blocks), np.concatenate(numbers)
 
 
 def read_log(path, cutoff=DEFAULT_CUTOFF):
@@ -114,29 +149,21 @@ def read_log(path, cutoff=DEFAULT_CUTOFF):
     if not path.is_file():
         raise InvalidInput(f"log {path} " + ("is not a file" if path.exists() else "does not exist"))
     try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()
+        data, line_numbers = _read_rows(path)
     except (OSError, UnicodeDecodeError) as e:
         raise InvalidInput(f"cannot read log {path}: {getattr(e, 'strerror', None) or e}") from None
-    numbered = [(k + 1, ln) for k, ln in enumerate(lines) if ln.strip()]
-    if not numbered:
-        raise InvalidInput(f"log {path} is empty; it needs a header {','.join(LOG_COLUMNS)} and samples")
-    cols, width = _header(path, numbered[0][1])
-    rows = [ln for _, ln in numbered[1:]]
-    if not rows:
-        raise InvalidInput(f"log {path} has a header but no samples")
-    data = _cells(path, rows, cols, width, numbered[1][0])
     bad = np.argwhere(~np.isfinite(data))
     if len(bad):
         k, j = bad[0]
-        raise InvalidInput(f"log {path}: line {numbered[1 + k][0]} has a NaN or infinite value in column "
+        raise InvalidInput(f"log {path}: line {line_numbers[k]} has a NaN or infinite value in column "
                            f"{LOG_COLUMNS[j]}; remove or repair the sample")
     t = data[:, 0]
-    rate = _check_times(path, t, [n for n, _ in numbered[1:]])
+    rate = _check_times(path, t, line_numbers)
     need = minimum_samples(rate, cutoff)
     if len(t) < need:
         raise InvalidInput(f"log {path} has {len(t)} samples ({len(t) / rate:.3g} s at {rate:g} Hz); at least "
                            f"{need} ({need / rate:.3g} s) are needed at a cut-off of {cutoff:g} Hz")
-    return Log(path, t, data[:, 1:4].copy(), data[:, 4:7].copy(), rate)
+    return Log(path, t.copy(), data[:, 1:4].copy(), data[:, 4:7].copy(), rate)  # copies: data is freed
 
 
 def _check_times(path, t, line_numbers):
@@ -237,19 +264,31 @@ def filtered_rows(log, robot, cutoff=DEFAULT_CUTOFF, held=True):
                            f"({0.5 * log.rate:g} Hz)")
     sos = scipy.signal.butter(ORDER, cutoff, fs=log.rate, output="sos")
     dt = 1.0 / log.rate
-    th = scipy.signal.sosfiltfilt(sos, log.theta, axis=0)
+    th = _filtered(sos, log.theta)
     dth = np.gradient(th, dt, axis=0)
     ddth = np.gradient(dth, dt, axis=0)
-    Y = scipy.signal.sosfiltfilt(sos, regressor_rows(robot, th, dth, ddth), axis=0)
+    Y = regressor_rows(robot, th, dth, ddth)
+    for i, j in np.ndindex(*Y.shape[1:]):  # in place, column by column: no copies of the whole regressor
+        Y[:, i, j] = scipy.signal.sosfiltfilt(sos, Y[:, i, j])
     u = log.u
     if held:
         u = np.vstack([u[:1], 0.5 * (u[1:] + u[:-1])])
-    u = scipy.signal.sosfiltfilt(sos, u, axis=0)
+    u = _filtered(sos, u)
     edge, step = edge_samples(log.rate, cutoff), decimation(log.rate, cutoff)
     keep = slice(edge, len(log.t) - edge)
     rows = slice(edge, len(log.t) - edge, step)
     return Rows(Y[rows], u[rows], log.t[rows], Y[keep], u[keep], log.t[keep], th[keep], dth[keep], ddth[keep],
                 edge, step, row_correlation(sos, edge, step, held))
+
+
+def _filtered(sos, a):
+    """``sosfiltfilt`` along axis 0, column by column (the same numbers, a column's temporaries at a time)."""
+    import scipy.signal
+
+    out = np.empty_like(a, dtype=float)
+    for j in range(a.shape[1]):
+        out[:, j] = scipy.signal.sosfiltfilt(sos, a[:, j])
+    return out
 
 
 def row_correlation(sos, edge, step, held):

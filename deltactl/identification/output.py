@@ -78,6 +78,23 @@ def markdown(ident, log, validate=None, robot_name="paper"):
     return "\n".join(lines)
 
 
+#: Points per curve of the torque figure: a longer log is drawn as the envelope of its bins (no
+#: visible difference at the figure's 1,210 pixel columns, and memory independent of its length).
+PLOT_POINTS = 8000
+
+
+def _envelope(t, y):
+    """``(t, y)``, or for more than :data:`PLOT_POINTS` samples each bin's minimum and maximum in turn."""
+    n = len(t)
+    if n <= PLOT_POINTS:
+        return t, y
+    b = -(-n // (PLOT_POINTS // 2))
+    starts = np.arange(0, n, b)
+    mids = np.minimum(starts + b // 2, n - 1)
+    lo, hi = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
+    return np.column_stack([t[starts], t[mids]]).ravel(), np.column_stack([lo, hi]).ravel()
+
+
 def plot_torques(ident, validation=False):
     """PNG bytes: measured (filtered) and predicted torques per joint against time."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -91,12 +108,12 @@ def plot_torques(ident, validation=False):
     fig.suptitle(f"Measured and predicted joint torques ({'validation' if validation else 'identification'} "
                  f"log; RMS difference {rms:.3g} N m)")
     for j, ax in enumerate(axes):
-        ax.plot(rows.t_all, rows.u_all[:, j], color="0.2", lw=1.4, label="measured (filtered)")
-        ax.plot(rows.t_all, pred[:, j], color="tab:orange", lw=1.0, ls="--", label="predicted, Y_base β")
+        ax.plot(*_envelope(rows.t_all, rows.u_all[:, j]), color="0.2", lw=1.4, label="measured (filtered)")
+        ax.plot(*_envelope(rows.t_all, pred[:, j]), color="tab:orange", lw=1.0, ls="--", label="predicted, Y_base β")
         ax.set_ylabel(f"u{j + 1} (N m)")
         ax.grid(alpha=0.3)
         diff = ax.twinx()
-        diff.plot(rows.t_all, rows.u_all[:, j] - pred[:, j], color="tab:red", lw=0.6, alpha=0.8)
+        diff.plot(*_envelope(rows.t_all, rows.u_all[:, j] - pred[:, j]), color="tab:red", lw=0.6, alpha=0.8)
         diff.set_ylabel("difference (N m)", color="tab:red")
         diff.tick_params(axis="y", colors="tab:red")
     axes[0].legend(loc="lower left", bbox_to_anchor=(0, 1.0), ncol=2, frameon=False, fontsize=9)

@@ -210,3 +210,54 @@ def test_frame_counts_no_one_can_watch_are_refused(tmp_path, capsys, args, words
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0], err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+# -- identify: the regressor filtered in place, assembled without a second copy ----------------------------
+
+def test_identifying_a_long_log_keeps_one_copy_of_its_regressor():
+    # 200,000 rows: 124 MB more when the regressor is filtered and assembled by copies, 59 MB in place
+    growth = peak_growth("""
+        from pathlib import Path
+        import numpy as np
+        from deltactl import Delta
+        from deltactl.identification import identify
+        from deltactl.identification.logs import Log
+        from deltactl.planning.motion import torques
+        robot, t = Delta(), np.arange(200_000) / 1000.0
+        w, a = 2 * np.pi * np.array([0.31, 0.47, 0.73]), np.array([0.4, 0.5, 0.45])
+        s, c = np.sin(w * t[:, None]), np.cos(w * t[:, None])
+        th = robot.ik(np.array([0.0, 0.0, 0.75])) + a * s
+        u = torques(robot, th, a * w * c, -a * w ** 2 * s)
+        identify(Log(Path("short"), t[:20000], th[:20000], u[:20000], 1000.0), robot)
+        base = peak()
+        identify(Log(Path("long"), t, th, u, 1000.0), robot)
+    """)
+    print(f"identify, 200,000 rows: peak RSS +{growth:.0f} MB")
+    assert growth < 90
+
+
+def test_a_long_log_is_read_block_by_block(tmp_path):
+    # 300,000 rows: ~100 MB more when the text and its lines are held whole, ~25 MB block by block
+    t = np.arange(300_000) / 1000.0
+    cols = [t] + [np.sin((j + 1) * t) for j in range(6)]
+    log = tmp_path / "log.csv"
+    np.savetxt(log, np.column_stack(cols), delimiter=",", fmt="%.17g", header="t,theta1,theta2,theta3,u1,u2,u3",
+               comments="")
+    growth = peak_growth(f"""
+        from deltactl.identification.logs import read_log
+        log = read_log({str(log)!r})
+        assert log.theta.shape == (300_000, 3)
+    """)
+    print(f"read_log, 300,000 rows: peak RSS +{growth:.0f} MB")
+    assert growth < 50
+
+
+def test_a_bad_line_in_a_later_block_is_named(tmp_path, monkeypatch):
+    from deltactl.identification import logs
+
+    monkeypatch.setattr(logs, "READ_BLOCK", 4)
+    lines = ["t,theta1,theta2,theta3,u1,u2,u3"] + [f"{k / 1000},0,0,0,0,0,0" for k in range(12)]
+    lines[9] = "0.008,0,x,0,0,0,0"
+    (tmp_path / "log.csv").write_text("\n".join(lines[:5] + [""] + lines[5:]) + "\n")  # a blank line 6
+    with pytest.raises(InvalidInput, match="line 11 has a non-numeric value 'x' in column theta2"):
+        logs.read_log(tmp_path / "log.csv")
