@@ -242,6 +242,11 @@ def _image(path, caption, wide=False):
             f"<figcaption>{cap} ({html.escape(path.parent.name + '/' + path.name)})</figcaption></figure>")
 
 
+#: Largest animation embedded in a report (bytes); a larger one (a long run) is linked beside it,
+#: so the page is not built around copies of its base64 text.
+EMBED_MAX = 20_000_000
+
+
 def _animation(folder):
     """The folder's ``animation.gif``, made first if missing or older than the results it shows."""
     gif = folder / "animation.gif"
@@ -254,7 +259,12 @@ def _animation(folder):
             animate(folder)
         except InvalidInput as exc:
             return f'<p class="missing">No animation: {html.escape(str(exc))}</p>'
-    return _image(gif, "The robot as the compiled model places it, paths and joint torques", wide=True)
+    caption = "The robot as the compiled model places it, paths and joint torques"
+    if gif.is_file() and gif.stat().st_size > EMBED_MAX:  # linked, not copied into the page (memory)
+        return (f'<figure><img class="wide" src="animation.gif" alt="{caption}"><figcaption>{caption} '
+                f"(animation.gif beside this page: {gif.stat().st_size / 1e6:.0f} MB, too large to embed)"
+                "</figcaption></figure>")
+    return _image(gif, caption, wide=True)
 
 
 # -- Markdown (the subset summary.md uses) ---------------------------------------------------------------

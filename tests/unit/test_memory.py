@@ -261,3 +261,15 @@ def test_a_bad_line_in_a_later_block_is_named(tmp_path, monkeypatch):
     (tmp_path / "log.csv").write_text("\n".join(lines[:5] + [""] + lines[5:]) + "\n")  # a blank line 6
     with pytest.raises(InvalidInput, match="line 11 has a non-numeric value 'x' in column theta2"):
         logs.read_log(tmp_path / "log.csv")
+
+
+def test_a_report_links_an_animation_too_large_to_embed(tmp_path, monkeypatch):
+    from deltactl.visual import report
+    from tests.unit.test_animation import write_circle_run
+
+    run = write_circle_run(tmp_path / "run", duration=1.0, rate=100.0)
+    (run / "animation.gif").write_bytes(b"GIF89a" + bytes(5000))  # newer than the run: not redrawn
+    monkeypatch.setattr(report, "EMBED_MAX", 4000)
+    page = report.write_report(run).read_text()
+    assert 'src="animation.gif"' in page and "too large to embed" in page
+    assert "R0lGODlh" not in page  # the GIF's base64 (of "GIF89a") is not in the page
