@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 .PHONY: study derive test bench tables real-robot identification adaptive planning lint clean example lib \
-  install c-check mutate
+  install c-check mutate memory
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,11 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	cd bench && ../$(PY) run.py && ../$(PY) bench_sweep.py
+
+# Peak memory of every command on the options that used to make it grow, each under 500 MB
+# (bench/memory.py, docs/reliability.md; about an hour, mostly drawing the 300 s run's frames).
+memory: $(STAMP)
+	cd bench && ../$(PY) memory.py
 
 tables: $(STAMP)
 	cd bench && ../$(PY) tables.py && ../$(PY) stiffness.py
