@@ -1,4 +1,4 @@
-"""A compiled function over any number of columns through a bounded set of maps, and a bounded cache.
+"""A compiled function over any number of columns through a bounded set of maps, a bounded cache.
 
 A CasADi map is built for one batch length and costs memory of its own, so keeping one per
 length seen lets memory grow with the number of distinct lengths rather than with the
@@ -37,7 +37,7 @@ def segments(n, block=MAP_BLOCK):
 
 
 class Blocked:
-    """``n`` columns (each ``unit`` columns wide) through ``get(m)``, a callable over ``m`` of them.
+    """``n`` columns (each ``unit`` wide) through ``get(m)``, a callable over ``m`` of them.
 
     Inputs at the indices in ``shared`` are passed whole; the others are sliced by columns.
     Outputs are the blocks' outputs side by side (one array per output).
@@ -52,13 +52,17 @@ class Blocked:
             return self.get(self.n)(*args)
         args = [np.asarray(a, dtype=float) for a in args]
         u = self.unit
-        outs = [self.get(hi - lo)(*[a if i in self.shared else a[:, lo * u:hi * u] for i, a in enumerate(args)])
-                for lo, hi in parts]
+        outs = [
+            self.get(hi - lo)(
+                *[a if i in self.shared else a[:, lo * u : hi * u] for i, a in enumerate(args)]
+            )
+            for lo, hi in parts
+        ]
         return outs[0] if len(outs) == 1 else [np.hstack(cols) for cols in zip(*outs)]
 
 
 class LRUCache:
-    """At most ``size`` objects built by key; the least recently used is dropped first (thread-safe)."""
+    """At most ``size`` objects built by key; the least recently used goes first (thread-safe)."""
 
     def __init__(self, size=CACHE_SIZE):
         self.size, self._items, self._lock = size, collections.OrderedDict(), threading.Lock()

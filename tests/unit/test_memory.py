@@ -32,11 +32,14 @@ base = peak()
 def peak_growth(code):
     """Peak RSS growth (MB) of ``code`` run after :data:`WARM_UP` in a new interpreter."""
     snippet = WARM_UP + textwrap.dedent(code) + "\nprint(peak() - base)\n"
-    out = subprocess.run([sys.executable, "-c", snippet], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", snippet], capture_output=True, text=True, check=True
+    )
     return float(out.stdout.split()[-1])
 
 
-# -- simulate: the output rate, the step, the control rate and the delay --------------------------------------
+# -- simulate: the output rate, the step, the control rate and the delay ----------
+
 
 def test_a_long_output_period_is_split_into_bounded_chunks(robot, monkeypatch):
     monkeypatch.setattr(horizon_module, "CHUNK_STEPS", 70)
@@ -51,9 +54,11 @@ def test_a_long_output_period_is_split_into_bounded_chunks(robot, monkeypatch):
 
 @pytest.mark.parametrize("mode", ["continuous", "sampled"])
 def test_a_split_output_sample_gives_the_same_numbers(robot, mode, monkeypatch):
-    """Pieces of 20-step rows, 60 steps each, and a remainder: the same arithmetic in the same order."""
-    sensing = Sensing(noise=1e-4, delay=2, encoder_counts=2 ** 16) if mode == "sampled" else None
-    kw = dict(robot=robot, duration=0.2, mode=mode, output_rate=50.0, controller="nnsmc", sensing=sensing)
+    """Pieces of 20-step rows, 60 steps each, and a remainder: the same arithmetic, same order."""
+    sensing = Sensing(noise=1e-4, delay=2, encoder_counts=2**16) if mode == "sampled" else None
+    kw = dict(
+        robot=robot, duration=0.2, mode=mode, output_rate=50.0, controller="nnsmc", sensing=sensing
+    )
     whole = simulate(**kw)
     monkeypatch.setattr(horizon_module, "CHUNK_STEPS", 70)
     monkeypatch.setattr(horizon_module, "ROW_STEPS", 20)
@@ -64,7 +69,14 @@ def test_a_split_output_sample_gives_the_same_numbers(robot, mode, monkeypatch):
 
 
 def test_a_python_engine_run_in_pieces_gives_the_same_numbers(robot, monkeypatch):
-    kw = dict(robot=robot, duration=0.04, mode="sampled", output_rate=50.0, controller="ctc", engine="python")
+    kw = dict(
+        robot=robot,
+        duration=0.04,
+        mode="sampled",
+        output_rate=50.0,
+        controller="ctc",
+        engine="python",
+    )
     whole = simulate(**kw)
     monkeypatch.setattr(horizon_module, "CHUNK_STEPS", 70)
     monkeypatch.setattr(horizon_module, "ROW_STEPS", 20)
@@ -81,12 +93,13 @@ def test_a_long_output_period_runs_in_bounded_memory():
 
 
 def test_a_long_delay_queue_is_not_kept_for_every_period():
-    # 1,000 periods of delay at 10 kHz: 960 MB more when the queue is kept per period, 126 MB without
+    # 1,000 periods of delay at 10 kHz: 960 MB more with the queue kept per period, 126 MB without
     growth = peak_growth("""
         from deltactl.control.sensing import Sensing
         from deltactl.errors import SimulationDiverged
         try:
-            simulate("ctc", duration=2.0, mode="sampled", control_rate=1e4, sensing=Sensing(delay=1000))
+            simulate("ctc", duration=2.0, mode="sampled", control_rate=1e4,
+                     sensing=Sensing(delay=1000))
         except SimulationDiverged:
             pass
     """)
@@ -97,8 +110,23 @@ def test_a_long_delay_queue_is_not_kept_for_every_period():
 def test_a_control_period_longer_than_a_chunk_is_refused(robot, capsys, tmp_path):
     with pytest.raises(InvalidInput, match="control period.*RK4 steps"):
         Horizon(robot, duration=10.0, mode="sampled", control_rate=0.2, output_rate=0.2)
-    code = main(["simulate", "--controller", "ctc", "--duration", "10", "--mode", "sampled",
-                 "--control-rate", "0.2", "--output-rate", "0.2", "--out", str(tmp_path / "X")])
+    code = main(
+        [
+            "simulate",
+            "--controller",
+            "ctc",
+            "--duration",
+            "10",
+            "--mode",
+            "sampled",
+            "--control-rate",
+            "0.2",
+            "--output-rate",
+            "0.2",
+            "--out",
+            str(tmp_path / "X"),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "raise control_rate or take a larger h" in err[0], err
     assert not (tmp_path / "X").exists()
@@ -114,7 +142,8 @@ def test_output_samples_off_the_control_grid_that_meet_too_rarely_are_refused(ro
     assert h.piece is None and max(c.samples * c.k for c in h.chunks()) == 140
 
 
-# -- batches of the model's functions: maps of bounded sizes, a bounded cache ---------------------------------
+# -- batches of the model's functions: maps of bounded sizes, a bounded cache ----------
+
 
 def test_batches_of_any_length_use_a_bounded_set_of_maps(robot):
     from deltactl.model.blocks import MAP_BLOCK, segments
@@ -160,7 +189,8 @@ def test_many_batch_lengths_run_in_bounded_memory():
     assert growth < 60
 
 
-# -- animate and report: frames stream to the encoder ---------------------------------------------------------
+# -- animate and report: frames stream to the encoder ----------
+
 
 def test_a_streamed_gif_decodes_to_every_drawn_frame(tmp_path):
     from PIL import Image
@@ -174,13 +204,19 @@ def test_a_streamed_gif_decodes_to_every_drawn_frame(tmp_path):
     times = anim.frame_times(renderer.duration, 5, 1.0)
     rgb = [Image.fromarray(renderer.draw(t)).convert("RGB") for t in times]
     probe = np.concatenate([np.asarray(rgb[i]) for i in (0, 3, 5)])
-    palette = Image.fromarray(probe).quantize(255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    palette = Image.fromarray(probe).quantize(
+        255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+    )
     with Image.open(info.path) as im:
         assert im.n_frames == info.frames == len(times) == 6
         for k, want in enumerate(rgb):
             im.seek(k)
-            expected = np.asarray(want.quantize(palette=palette, dither=Image.Dither.NONE).convert("RGB"))
-            np.testing.assert_array_equal(np.asarray(im.convert("RGB")), expected, err_msg=f"frame {k}")
+            expected = np.asarray(
+                want.quantize(palette=palette, dither=Image.Dither.NONE).convert("RGB")
+            )
+            np.testing.assert_array_equal(
+                np.asarray(im.convert("RGB")), expected, err_msg=f"frame {k}"
+            )
 
 
 def test_animating_a_long_run_streams_its_frames(tmp_path):
@@ -199,8 +235,13 @@ def test_animating_a_long_run_streams_its_frames(tmp_path):
     assert growth < 60
 
 
-@pytest.mark.parametrize("args, words", [(["--fps", "50", "--speed", "1e-9"], "raise --speed or lower --fps"),
-                                         (["--fps", "1e300", "--speed", "1e-300", "--out", "a.mp4"], "frames")])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--fps", "50", "--speed", "1e-9"], "raise --speed or lower --fps"),
+        (["--fps", "1e300", "--speed", "1e-300", "--out", "a.mp4"], "frames"),
+    ],
+)
 def test_frame_counts_no_one_can_watch_are_refused(tmp_path, capsys, args, words):
     from tests.unit.test_animation import write_circle_run
 
@@ -212,10 +253,11 @@ def test_frame_counts_no_one_can_watch_are_refused(tmp_path, capsys, args, words
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
-# -- identify: the regressor filtered in place, assembled without a second copy ----------------------------
+# -- identify: the regressor filtered in place, assembled without a second copy ----------
+
 
 def test_identifying_a_long_log_keeps_one_copy_of_its_regressor():
-    # 200,000 rows: 124 MB more when the regressor is filtered and assembled by copies, 59 MB in place
+    # 200,000 rows: 124 MB more with the regressor filtered and assembled by copies, 59 MB in place
     growth = peak_growth("""
         from pathlib import Path
         import numpy as np
@@ -241,8 +283,14 @@ def test_a_long_log_is_read_block_by_block(tmp_path):
     t = np.arange(300_000) / 1000.0
     cols = [t] + [np.sin((j + 1) * t) for j in range(6)]
     log = tmp_path / "log.csv"
-    np.savetxt(log, np.column_stack(cols), delimiter=",", fmt="%.17g", header="t,theta1,theta2,theta3,u1,u2,u3",
-               comments="")
+    np.savetxt(
+        log,
+        np.column_stack(cols),
+        delimiter=",",
+        fmt="%.17g",
+        header="t,theta1,theta2,theta3,u1,u2,u3",
+        comments="",
+    )
     growth = peak_growth(f"""
         from deltactl.identification.logs import read_log
         log = read_log({str(log)!r})
@@ -258,7 +306,9 @@ def test_a_bad_line_in_a_later_block_is_named(tmp_path, monkeypatch):
     monkeypatch.setattr(logs, "READ_BLOCK", 4)
     lines = ["t,theta1,theta2,theta3,u1,u2,u3"] + [f"{k / 1000},0,0,0,0,0,0" for k in range(12)]
     lines[9] = "0.008,0,x,0,0,0,0"
-    (tmp_path / "log.csv").write_text("\n".join(lines[:5] + [""] + lines[5:]) + "\n")  # a blank line 6
+    (tmp_path / "log.csv").write_text(
+        "\n".join(lines[:5] + [""] + lines[5:]) + "\n"
+    )  # a blank line 6
     with pytest.raises(InvalidInput, match="line 11 has a non-numeric value 'x' in column theta2"):
         logs.read_log(tmp_path / "log.csv")
 
