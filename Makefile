@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 .PHONY: study derive test bench tables real-robot identification adaptive planning workflow lint clean example lib \
-  install c-check mutate lock model model-derivatives
+  install c-check mutate lock model model-derivatives memory
 JOBS := $(shell nproc 2>/dev/null || echo 2)
 .SECONDEXPANSION:
 
@@ -64,6 +64,11 @@ build/examples/mass_matrix: examples/mass_matrix.c generated/deltactl_model_robo
 
 bench: $(STAMP)
 	cd bench && ../$(PY) run.py && ../$(PY) bench_sweep.py && ../$(PY) lockstep.py
+
+# Peak memory of every command on the options that used to make it grow, each under 500 MB
+# (bench/memory.py, docs/reliability.md; about an hour, mostly drawing the 300 s run's frames).
+memory: $(STAMP)
+	cd bench && ../$(PY) memory.py
 
 tables: $(STAMP)
 	cd bench && ../$(PY) tables.py && ../$(PY) stiffness.py

@@ -37,6 +37,7 @@ import numpy as np
 from deltactl._sources import source_hash
 from deltactl.contract import contract_mismatch
 from deltactl.errors import GeneratedCodeError, InvalidInput
+from deltactl.model.blocks import Blocked, LRUCache
 from deltactl.model.build import CFLAGS, build_library, sha256
 
 __all__ = ["Library", "load_library", "model_function", "build_shared_library", "BufferedFunction", "CFLAGS",
@@ -124,7 +125,7 @@ class Library:
         # a checkout's build/model holds the build `make` made at install (searched first)
         self._where = {"out_dir": build_dir, "prebuilt": [gen.parent / "build" / "model"]}
         self.path = self._build(runtime, name, "the model", "runtime")
-        self._functions, self._cache = {}, {}
+        self._functions, self._cache = {}, LRUCache()
         self._derivatives, self._derivative_path = {}, None
         self._functions = self._load(self.path, functions)
         if verify:
@@ -185,12 +186,8 @@ class Library:
                         f"(library {path}); run `make derive` and rebuild")
 
     def cached(self, key, build):
-        """A derived object (a mapped function, a composed loop) built once per ``key`` for this library."""
-        if key not in self._cache:
-            if len(self._cache) > 256:
-                self._cache.clear()
-            self._cache[key] = build()
-        return self._cache[key]
+        """A derived object (a mapped function, a composed loop) built once per ``key``, the last 256 kept."""
+        return self._cache.get(key, build)
 
     def mapped(self, name, n):
         """``self[name]`` mapped over ``n`` columns, cached (building a map costs more than a small call).
@@ -208,8 +205,10 @@ class Library:
         return self.cached(("map", name, n), build)
 
     def buffered(self, name, n):
-        """A :class:`BufferedFunction` of ``self[name]`` mapped over ``n`` columns, cached."""
-        return self.cached(("buffered", name, n), lambda: BufferedFunction(self.mapped(name, n)))
+        """``self[name]`` over ``n`` columns, as cached :class:`BufferedFunction` maps of bounded sizes."""
+        f = self._functions[name]
+        return Blocked(lambda m: self.cached(("buffered", name, m), lambda: BufferedFunction(self.mapped(name, m))),
+                       n, [i for i in range(f.n_in()) if f.name_in(i) in SHARED_INPUTS])
 
     def batched(self, name, n):
         """A callable evaluating ``name`` over ``n`` columns through ``name_batch`` where it exists, cached.
@@ -217,7 +216,7 @@ class Library:
         ``name_batch`` runs :data:`deltactl.contract.BATCH` columns per call in C; the
         remainder goes through ``name`` itself.  Outputs as :class:`BufferedFunction`'s.
         """
-        return self.cached(("batched", name, n), lambda: _Batched(self, name, n))
+        return _Batched(self, name, n)
 
     def __getitem__(self, name):
         return self._functions[name]
@@ -313,12 +312,13 @@ class _Batched:
         self.shared = {i for i in range(f.n_in()) if f.name_in(i) in SHARED_INPUTS}
         q, r = divmod(n, BATCH) if f"{name}_batch" in lib else (0, n)
         self.parts = []
-        if q:
-            fb = lib[f"{name}_batch"]
-            fq = fb if q == 1 else fb.map(f"{name}_batch_map{q}", "serial", q, sorted(self.shared), [])
-            self.parts.append((0, q * BATCH, BufferedFunction(fq)))
+        if q:  # maps of name_batch over bounded numbers of batches (see deltactl.model.blocks)
+            fb, shared = lib[f"{name}_batch"], sorted(self.shared)
+            fm = lambda m: BufferedFunction(fb if m == 1 else fb.map(f"{name}_bm{m}", "serial", m, shared, []))  # noqa
+            self.parts.append((0, q * BATCH, Blocked(lambda m: lib.cached(("batch", name, m), lambda: fm(m)), q,
+                                                     self.shared, BATCH)))
         if r:
-            self.parts.append((q * BATCH, n, BufferedFunction(lib.mapped(name, r))))
+            self.parts.append((q * BATCH, n, lib.buffered(name, r)))
 
     def __call__(self, *args):
         outs = [f(*[a if i in self.shared else np.asarray(a)[:, lo:hi] for i, a in enumerate(args)])

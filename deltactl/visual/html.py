@@ -5,7 +5,11 @@ import re
 
 from deltactl._version import __version__
 
-__all__ = ["markdown_html", "page", "CSS"]
+__all__ = ["markdown_html", "page", "CSS", "CSP"]
+
+#: Nothing but the page's own images and style: embedded images, and an animation too large to
+#: embed linked beside the page (``animation.gif``).
+CSP = "default-src 'none'; img-src data: 'self' file:; style-src 'unsafe-inline'"
 
 
 # -- Markdown (the subset summary.md uses) ---------------------------------------------------------------
@@ -119,7 +123,7 @@ def page(title, kind_name, folder, sections):
 <head>
 <meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
-<meta http-equiv="Content-Security-Policy" content="default-src 'none'; img-src data:; style-src 'unsafe-inline'">
+<meta http-equiv="Content-Security-Policy" content="{CSP}">
 <title>{html.escape(title)} — deltactl report</title>
 <style>{CSS}</style>
 </head>

@@ -183,6 +183,6 @@ def test_simulate_travels_down_the_layers(tmp_path):
     assert code == 0
     assert (tmp_path / "run" / "metrics.json").is_file()
     callbacks = {"simulation:run_horizon -> visual:add", "simulation:run_horizon -> visual:finish",
-                 "model:cached -> simulation:build"}
+                 "model:get -> simulation:build"}
     assert upward <= callbacks, sorted(upward - callbacks)
     assert "simulation:run_horizon -> visual:add" in upward  # the profile sees the sink

@@ -75,7 +75,7 @@ def test_commands_show_their_stages_on_a_terminal(tmp_path, trajectory):  # noqa
                 stdout=io.StringIO()) == 0
     err = Terminal()
     assert main(["animate", str(tmp_path / "s"), "--fps", "20"], stdout=io.StringIO(), stderr=err) == 0
-    assert "animate: drawing" in err.getvalue() and "animate: encoding animation.gif" in err.getvalue()
+    assert "animate: drawing and encoding animation.gif" in err.getvalue()  # frames stream to the encoder
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a pseudo-terminal")
