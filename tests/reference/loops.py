@@ -8,7 +8,8 @@
 - :func:`adaptive_loop`: the continuous closed loop by ``scipy.integrate.solve_ivp``
   (DOP853), with a bounded step and a cap on right-hand-side evaluations that raises.
 
-The plant is :meth:`deltactl.Delta.forward_dynamics` of the robot under ``u + d``; the
+The plant is :meth:`deltactl.Delta.forward_dynamics` of the robot under ``sat(u) + d``
+(``sat`` the drive's limit, none by default); the
 joint reference is computed here from the platform trajectory by the robot's ``ik``,
 ``jacobian`` and ``jacobian_dot`` (``theta_d = ik(x_d)``, ``dtheta_d = J^-1 dx_d``,
 ``ddtheta_d = J^-1 (ddx_d - Jdot dtheta_d)``), not by the runtime's reference code.
@@ -107,11 +108,11 @@ class Run:
         return self.X[:, 0:3]
 
 
-def _plant(robot, Xs, u, d):
-    """``[dtheta, ddtheta]`` of every loop's plant under ``u + d`` (one batched call)."""
+def _plant(robot, Xs, u, d, limit=np.inf):
+    """``[dtheta, ddtheta]`` of every loop's plant under ``clip(u, -limit, limit) + d`` (one batched call)."""
     th = np.array([X[0:3] for X in Xs])
     dth = np.array([X[3:6] for X in Xs])
-    dd = np.asarray(robot.forward_dynamics(th, dth, u + d)).reshape(-1, 3)
+    dd = np.asarray(robot.forward_dynamics(th, dth, np.clip(u, -limit, limit) + d)).reshape(-1, 3)
     return [np.concatenate([a, b]) for a, b in zip(dth, dd)]
 
 
@@ -127,10 +128,11 @@ def _start(specs, ref0, X0):
     return [np.array(X, float) for X in X0]
 
 
-def rk4_loop(robot, model, specs, duration, h=1e-4, every=1, disturbance_scale=1.0, X0=None):
+def rk4_loop(robot, model, specs, duration, h=1e-4, every=1, disturbance_scale=1.0, X0=None, limit=np.inf):
     """The continuous mode: classical RK4, the law at every stage. One :class:`Run` per spec.
 
-    ``X0`` (one state per spec) replaces the default start on the trajectory.
+    ``X0`` (one state per spec) replaces the default start on the trajectory; ``limit`` (N m)
+    saturates the law's torque before the disturbance is added.
     """
     steps = int(round(duration / h))
     t, ref, d, _ = _stage_inputs(robot, steps, h, disturbance_scale)
@@ -140,7 +142,7 @@ def rk4_loop(robot, model, specs, duration, h=1e-4, every=1, disturbance_scale=1
 
     def f(Ys, j):
         u, dz = laws(Ys, ref[j])
-        return [np.concatenate([a, b]) for a, b in zip(_plant(robot, Ys, u, d[j]), dz)], u
+        return [np.concatenate([a, b]) for a, b in zip(_plant(robot, Ys, u, d[j], limit), dz)], u
 
     def record(n, u):
         for o, X, uk in zip(out, Xs, u):
@@ -163,8 +165,9 @@ def rk4_loop(robot, model, specs, duration, h=1e-4, every=1, disturbance_scale=1
 
 
 def zoh_loop(robot, model, specs, duration, h=1e-4, control_rate=1000.0, every=1, disturbance_scale=1.0,
-             X0=None):
-    """The sampled mode: the law held over each control period, W by Euler per period."""
+             X0=None, limit=np.inf):
+    """The sampled mode: the law held over each control period, W by Euler per period; ``limit`` as in
+    :func:`rk4_loop`."""
     steps = int(round(duration / h))
     n_sub = int(round(1.0 / (control_rate * h)))
     assert steps % n_sub == 0
@@ -186,10 +189,10 @@ def zoh_loop(robot, model, specs, duration, h=1e-4, control_rate=1000.0, every=1
             break
         j = 2 * n
         x6 = [X[0:6] for X in Xs]
-        k1 = _plant(robot, x6, u, d[j])
-        k2 = _plant(robot, [x + h / 2 * k for x, k in zip(x6, k1)], u, d[j + 1])
-        k3 = _plant(robot, [x + h / 2 * k for x, k in zip(x6, k2)], u, d[j + 1])
-        k4 = _plant(robot, [x + h * k for x, k in zip(x6, k3)], u, d[j + 2])
+        k1 = _plant(robot, x6, u, d[j], limit)
+        k2 = _plant(robot, [x + h / 2 * k for x, k in zip(x6, k1)], u, d[j + 1], limit)
+        k3 = _plant(robot, [x + h / 2 * k for x, k in zip(x6, k2)], u, d[j + 1], limit)
+        k4 = _plant(robot, [x + h * k for x, k in zip(x6, k3)], u, d[j + 2], limit)
         x6 = [x + h / 6 * (a + 2 * b + 2 * c + e) for x, a, b, c, e in zip(x6, k1, k2, k3, k4)]
         last = (n + 1) % n_sub == 0
         Xs = [np.concatenate([x, zn if last else X[6:]]) for x, X, zn in zip(x6, Xs, z_next)]

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from deltactl import Params, simulate
+from deltactl import Delta, Params, simulate
 from deltactl.cli import main
 from deltactl.control.sensing import Sensing
 
@@ -71,7 +71,21 @@ def _law_inputs(r, robot, sensing, resolution):
 ], ids=["quantised", "noisy", "quantised-noisy-delayed"])
 def test_the_law_sees_the_documented_measurement_and_acts_after_the_delay(robot, sensing):
     r = simulate("ctc", robot=robot, mode="sampled", duration=0.3, sensing=sensing)
-    res = sensing.resolution(robot.params)
+    _check_the_law_saw(r, robot, sensing, sensing.resolution(robot.params))
+
+
+def test_a_geared_encoder_counts_motor_turns(robot):
+    """The encoder sits on the motor: its joint resolution is 2 pi / (counts N), worked by hand here."""
+    geared = Delta(dataclasses.replace(robot.params, gear_ratio=8.0))
+    sensing = Sensing(encoder_counts=64, velocity_cutoff=80.0)
+    res = 2 * math.pi / (64 * 8.0)  # 0.0123 rad at the joint; the motor's 0.098 rad without the gear
+    assert sensing.resolution(geared.params) == pytest.approx(res, rel=1e-15)
+    r = simulate("ctc", robot=geared, mode="sampled", duration=0.1, sensing=sensing)
+    _check_the_law_saw(r, geared, sensing, res)
+
+
+def _check_the_law_saw(r, robot, sensing, res):
+    """The run's commanded torques are the law's on the measurement rebuilt with resolution ``res``."""
     seen = _law_inputs(r, robot, sensing, res)
     if sensing.encoder_counts:  # the angles the law saw are whole counts
         counts = seen[:, :3] / res

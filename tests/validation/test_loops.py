@@ -175,3 +175,31 @@ def test_adaptive_solver_is_capped(robot, model):
     with pytest.raises(loops.EvaluationCap):
         loops.adaptive_loop(robot, model, [spec("smc-arctan")], [0.0, 0.05], rtol=1e-10, atol=1e-10,
                             max_evaluations=200)
+
+
+#: A drive limit below the disturbance's amplitude: the disturbance alone exceeds it (N m).
+SAT_LIMIT, SAT_DISTURBANCE = 15.0, 40.0
+
+
+@pytest.mark.parametrize("mode", ["continuous", "sampled"])
+def test_the_disturbance_acts_beyond_the_drive_limit(robot, model, mode, measured):
+    """``sat(u) + d``: the drive clips its own torque, not the load's disturbance.
+
+    With a 15 N m limit and a 40 N m disturbance, a plant under ``sat(u + d)`` could never feel
+    more than 15 N m; the compiled loop must equal the numpy loop that clips ``u`` alone.
+    """
+    import dataclasses
+
+    params = dataclasses.replace(robot.params, torque_limit=SAT_LIMIT)
+    duration = 0.05 if mode == "sampled" else 0.02  # the numpy RK4 loop takes 1 s per 10 ms here
+    c = simulate("ctc", params=params, duration=duration, mode=mode, output_rate=10000.0,
+                 disturbance=SAT_DISTURBANCE)
+    loop = loops.zoh_loop if mode == "sampled" else loops.rk4_loop
+    r, = loop(robot, model, [spec("ctc")], duration, disturbance_scale=SAT_DISTURBANCE, limit=SAT_LIMIT)
+    sat = np.mean(np.any(np.abs(r.u) > SAT_LIMIT, axis=1))
+    assert sat > 0.3, sat  # the drive saturates (measured: 66 % of the samples
+    # continuous, 86 % sampled)
+    err = np.max(np.abs(c.theta - r.theta))
+    measured(f"compiled vs numpy {mode} loop, CTC saturated at {SAT_LIMIT:g} N m under a "
+             f"{SAT_DISTURBANCE:g} N m disturbance, theta", err, "rad")
+    assert err < STATE_TOL
