@@ -213,3 +213,35 @@ def test_a_failed_encode_leaves_the_old_file_whole(circle, tmp_path, monkeypatch
     with pytest.raises(KeyboardInterrupt):
         anim.animate(circle, out=out, fps=5)
     assert out.read_bytes() == b"previous animation" and os.listdir(tmp_path) == ["a.gif"]
+
+
+def _bar_values(renderer, frame, panel=0):
+    """Each torque bar's value (N m) read from the frame's pixels: the bar's far end from zero, by its colour."""
+    bax = renderer.panels[panel].bax
+    (x0, y0), (x1, y1) = bax.bbox.get_points()
+    h = frame.shape[0]
+    top, bottom, left, right = int(h - y1) + 2, int(h - y0) - 2, int(x0) + 2, int(x1) - 2
+    box = frame[top:bottom, left:right, :3].astype(int)
+    zero = h - bax.transData.transform((0.0, 0.0))[1]  # the zero line's row
+    out = []
+    for colour in anim.COLOURS["legs"]:
+        rgb = np.array([int(colour[i:i + 2], 16) for i in (1, 3, 5)])
+        rows, _ = np.nonzero(np.abs(box - rgb).sum(axis=2) < 30)
+        assert len(rows) > 20, f"no bar of colour {colour}"
+        rows = rows + top
+        far = rows.min() if abs(rows.min() - zero) > abs(rows.max() + 1 - zero) else rows.max() + 1
+        out.append(bax.transData.inverted().transform((x0, h - far))[1])
+    return np.array(out)
+
+
+def test_each_torque_bar_shows_its_joints_torque(circle):
+    """The bars' pixels against the run's torques, joint by joint, at times where the three differ."""
+    r = anim.Renderer(anim.find_runs(circle))
+    run = r.panels[0].run
+    bax = r.panels[0].bax
+    per_px = np.diff(bax.get_ylim())[0] / bax.bbox.height  # N m per pixel
+    for t in (0.1, 0.35, 0.6, 0.85):
+        k = int(np.argmin(np.abs(run.t - t)))
+        got = _bar_values(r, r.draw(t))
+        np.testing.assert_allclose(got, run.u[k], rtol=0, atol=1.5 * per_px)  # to a pixel and a half
+        assert np.min(np.abs(np.subtract.outer(run.u[k], run.u[k]))[np.triu_indices(3, 1)]) > 10 * per_px
