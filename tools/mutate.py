@@ -4,9 +4,11 @@ Each mutation is one text substitution in one file of a scratch copy of the repo
 (the tracked and untracked-but-not-ignored files of the working tree, copied into a
 temporary folder; the real tree is never edited).  The pattern must occur exactly once,
 so a refactor that moves the code makes this script fail loudly instead of passing
-silently.  A mutation under ``derive/`` regenerates the scratch copy's ``generated/``
-(``PYTHONHASHSEED=0 python -m derive generated``) before its tests run, so the compiled
-model carries the bug.  The tests run with the real tree's virtual environment, with
+silently.  A mutation under ``derive/`` or of ``deltactl/contract.py`` (the manifest's source
+hash covers both) regenerates the scratch copy's ``generated/`` (``PYTHONHASHSEED=0 python -m
+derive generated``) before its tests run, so the compiled model carries the bug and the tests,
+not a library refusing to load, must catch it.
+The tests run with the real tree's virtual environment, with
 ``PYTHONPATH`` pointing at the scratch copy and ``DELTACTL_CACHE_DIR`` in a temporary
 folder, each mutation under a time limit.
 
@@ -35,6 +37,10 @@ TIME_LIMIT = 600
 
 LAWS = "tests/validation/test_laws.py"
 LOOPS = "tests/validation/test_loops.py"
+IDENT = "tests/unit/test_identification_estimate.py"
+PLAN_JOINTS = "tests/validation/test_plan_joints.py"
+REPORT_TABLES = "tests/e2e/test_report_tables.py"
+SAT = f"{LOOPS}::test_the_disturbance_acts_beyond_the_drive_limit"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,7 +54,8 @@ class Mutation:
 
     @property
     def derive(self):
-        return self.file.startswith("derive/")
+        """The generated model depends on the file: regenerate it (the manifest hashes both)."""
+        return self.file.startswith("derive/") or self.file == "deltactl/contract.py"
 
 
 MUTATIONS = (
@@ -80,6 +87,55 @@ MUTATIONS = (
              "W = ca.reshape(z, 3, 3)", "W = ca.reshape(z, 3, 3).T", (LAWS,)),
     Mutation("k", "the sampled-mode plant ignores the torque limit", "derive/closed_loop.py",
              "applied = saturate(u, limit)", "applied = u", ("tests/unit/test_sensing.py",)),
+    Mutation("l", "the encoder's joint resolution without the gear ratio (2 pi / counts)",
+             "deltactl/control/sensing.py",
+             'return 2 * math.pi / (self.encoder_counts * float(getattr(params, "gear_ratio", 1.0'
+             ')))',
+             "return 2 * math.pi / self.encoder_counts",
+             ("tests/unit/test_sensing.py::test_a_geared_encoder_counts_motor_turns",)),
+    Mutation("m", "the disturbance inside the saturation, sat(u + d) (continuous mode)",
+             "derive/closed_loop.py", "robot.forward_dynamics(saturate(u, limit) + d[:, k])",
+             "robot.forward_dynamics(saturate(u + d[:, k], limit))", (SAT,)),
+    Mutation("n", "the disturbance inside the saturation, sat(u + d) (sampled mode)",
+             "derive/closed_loop.py", "m.forward_dynamics(applied + d[:, k])",
+             "m.forward_dynamics(saturate(u + d[:, k], limit))", (SAT,)),
+    Mutation("o", "weighted least squares with the weights dropped",
+             "deltactl/identification/estimate.py", "Wj, zj = Y / sigma[None, :, None], u / sigma",
+             "Wj, zj = Y + 0 * sigma[None, :, None], u + 0 * sigma", (IDENT,)),
+    Mutation("p", "the identification's excitation check on the unweighted regressor",
+             "deltactl/identification/estimate.py",
+             "W = (Y / sigma[None, :, None]).reshape(-1, Y.shape[2])",
+             "W = Y.reshape(-1, Y.shape[2])", (IDENT,)),
+    Mutation("q", "the log's torques low-pass filtered twice (the regressor once)",
+             "deltactl/identification/logs.py", "u = scipy.signal.sosfiltfilt(sos, u, axis=0)",
+             "u = scipy.signal.sosfiltfilt(sos, scipy.signal.sosfiltfilt(sos, u, axis=0), axis=0)",
+             (IDENT,)),
+    Mutation("r", "the time scaling's torque check on joints 1-2 only",
+             "deltactl/planning/timescale.py",
+             '"torque": np.max(np.abs(u)) / limits.torque',
+             '"torque": np.max(np.abs(u[:, :2])) / limits.torque', (PLAN_JOINTS,)),
+    Mutation("s", "the plan's recorded peak torque of joint 3 is joint 2's",
+             "deltactl/planning/verify.py",
+             '"torque_Nm": np.max(np.abs(u), axis=0)',
+             '"torque_Nm": np.max(np.abs(u[:, [0, 1, 1]]), axis=0)', (PLAN_JOINTS,)),
+    Mutation("t", "the animation's torque bars drawn for joints 2, 1, 3",
+             "deltactl/visual/animation.py",
+             "for bar, v in zip(self.bars, self.run.u[k]):",
+             "for bar, v in zip(self.bars, self.run.u[k][[1, 0, 2]]):",
+             ("tests/unit/test_animation.py::test_each_torque_bar_shows_its_joints_torque",)),
+    Mutation("u", "the report's metric columns shifted by one", "deltactl/visual/report.py",
+             'rows = [[lab, *[r.get(k) for k in METRIC_KEYS], r.get("complete")]',
+             'rows = [[lab, r.get("complete"), *[r.get(k) for k in METRIC_KEYS]]',
+             (REPORT_TABLES,)),
+    Mutation("v", "the report's per-run options under the wrong run's column",
+             "deltactl/visual/report.py",
+             "(k, *[f.get(k) for f in flat.values()])",
+             "(k, *[f.get(k) for f in list(flat.values())[::-1]])", (REPORT_TABLES,)),
+    Mutation("w", "the contract's reflected inertia N J_m for N^2 J_m (the regressor's pi)",
+             "deltactl/contract.py",
+             "params.gear_ratio ** 2 * params.rotor_inertia, params.damping",
+             "params.gear_ratio * params.rotor_inertia, params.damping",
+             ("tests/validation/test_identification.py",)),
 )
 
 

@@ -89,8 +89,8 @@ def test_console_script_reports_errors_in_one_line(tmp_path):
 def test_ctrl_c_during_a_long_simulation(tmp_path):
     """SIGINT while the loop runs (a 60-s run cannot finish first): exit 130, one line, nothing written."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    # the child starts with SIGINT's default action even if this process ignores it (a background job
-    # of a script): Python then turns SIGINT into KeyboardInterrupt, as in a terminal
+    # the child starts with SIGINT's default action even if this process ignores it (a background
+    # job of a script): Python then turns SIGINT into KeyboardInterrupt, as in a terminal
     proc = subprocess.Popen([sys.executable, "-m", "deltactl", "simulate", "--controller", "ctc", "--duration",
                              "60", "--out", "r"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True,

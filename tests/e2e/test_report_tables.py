@@ -1,4 +1,4 @@
-"""The report's tables read back cell by cell: every number under its own heading and in its own row.
+"""The report's tables read back cell by cell: each number under its own heading, in its own row.
 
 The page is parsed as a browser's DOM would hold it (``html.parser``), each table into a
 header and rows, and each cell compared with the run's own ``metrics.json`` (written by
@@ -72,7 +72,8 @@ def the_table(path, first):
 @pytest.fixture(scope="module")
 def compared(tmp_path_factory):
     out = tmp_path_factory.mktemp("tables") / "cmp"
-    assert main(["compare", "--duration", "0.1", "--controllers", "ctc,smc,pd", "--out", str(out)]) == 0
+    args = ["compare", "--duration", "0.1", "--controllers", "ctc,smc,pd", "--out", str(out)]
+    assert main(args) == 0
     return out
 
 
@@ -104,12 +105,15 @@ def test_a_run_reports_its_metrics_json_and_options_under_their_names(compared, 
     path = write_report(folder, animation=False)
     rec = json.loads((folder / "metrics.json").read_text())
     _check_metrics(path, {"SMC": rec})
-    # the options, flattened to dotted names and grouped by their first part, each under its own name
+    # the options, flattened to dotted names, grouped by their first part, each under its name
     flat = {}
 
     def walk(d, prefix):
         for k, v in d.items():
-            walk(v, f"{prefix}{k}.") if isinstance(v, dict) and v else flat.setdefault(f"{prefix}{k}", v)
+            if isinstance(v, dict) and v:
+                walk(v, f"{prefix}{k}.")
+            else:
+                flat[f"{prefix}{k}"] = v
 
     walk(rec["options"], "")
     seen = {}

@@ -109,7 +109,7 @@ class Run:
 
 
 def _plant(robot, Xs, u, d, limit=np.inf):
-    """``[dtheta, ddtheta]`` of every loop's plant under ``clip(u, -limit, limit) + d`` (one batched call)."""
+    """``[dtheta, ddtheta]`` of every loop's plant under ``clip(u, -lim, lim) + d``, batched."""
     th = np.array([X[0:3] for X in Xs])
     dth = np.array([X[3:6] for X in Xs])
     dd = np.asarray(robot.forward_dynamics(th, dth, np.clip(u, -limit, limit) + d)).reshape(-1, 3)
@@ -128,7 +128,8 @@ def _start(specs, ref0, X0):
     return [np.array(X, float) for X in X0]
 
 
-def rk4_loop(robot, model, specs, duration, h=1e-4, every=1, disturbance_scale=1.0, X0=None, limit=np.inf):
+def rk4_loop(robot, model, specs, duration, h=1e-4, every=1, disturbance_scale=1.0, X0=None,
+             limit=np.inf):
     """The continuous mode: classical RK4, the law at every stage. One :class:`Run` per spec.
 
     ``X0`` (one state per spec) replaces the default start on the trajectory; ``limit`` (N m)
@@ -166,8 +167,8 @@ def rk4_loop(robot, model, specs, duration, h=1e-4, every=1, disturbance_scale=1
 
 def zoh_loop(robot, model, specs, duration, h=1e-4, control_rate=1000.0, every=1, disturbance_scale=1.0,
              X0=None, limit=np.inf):
-    """The sampled mode: the law held over each control period, W by Euler per period; ``limit`` as in
-    :func:`rk4_loop`."""
+    """The sampled mode: the law held over each control period, W by Euler per period; ``limit``
+    as in :func:`rk4_loop`."""
     steps = int(round(duration / h))
     n_sub = int(round(1.0 / (control_rate * h)))
     assert steps % n_sub == 0

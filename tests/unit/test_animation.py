@@ -216,7 +216,7 @@ def test_a_failed_encode_leaves_the_old_file_whole(circle, tmp_path, monkeypatch
 
 
 def _bar_values(renderer, frame, panel=0):
-    """Each torque bar's value (N m) read from the frame's pixels: the bar's far end from zero, by its colour."""
+    """Each torque bar's value (N m) from the pixels: its colour's end farthest from 0."""
     bax = renderer.panels[panel].bax
     (x0, y0), (x1, y1) = bax.bbox.get_points()
     h = frame.shape[0]
@@ -235,7 +235,7 @@ def _bar_values(renderer, frame, panel=0):
 
 
 def test_each_torque_bar_shows_its_joints_torque(circle):
-    """The bars' pixels against the run's torques, joint by joint, at times where the three differ."""
+    """The bars' pixels against the run's torques, joint by joint, at times the three differ."""
     r = anim.Renderer(anim.find_runs(circle))
     run = r.panels[0].run
     bax = r.panels[0].bax
@@ -243,5 +243,6 @@ def test_each_torque_bar_shows_its_joints_torque(circle):
     for t in (0.1, 0.35, 0.6, 0.85):
         k = int(np.argmin(np.abs(run.t - t)))
         got = _bar_values(r, r.draw(t))
-        np.testing.assert_allclose(got, run.u[k], rtol=0, atol=1.5 * per_px)  # to a pixel and a half
-        assert np.min(np.abs(np.subtract.outer(run.u[k], run.u[k]))[np.triu_indices(3, 1)]) > 10 * per_px
+        np.testing.assert_allclose(got, run.u[k], rtol=0, atol=1.5 * per_px)  # to 1.5 pixels
+        gaps = np.abs(np.subtract.outer(run.u[k], run.u[k]))[np.triu_indices(3, 1)]
+        assert np.min(gaps) > 10 * per_px  # a bar showing another joint's torque would show

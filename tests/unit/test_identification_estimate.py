@@ -1,4 +1,4 @@
-"""The identification's two linear steps checked by hand: the weights of the least squares and the filter.
+"""The identification's two linear steps by hand: the least squares' weights and the filter.
 
 - :func:`weighted_least_squares` on rows whose joints have noise of very different size
   (0.1, 0.3 and 1 N m): its estimate and covariance are the textbook weighted ones,
@@ -7,8 +7,8 @@
   and several times less than an unweighted fit's would.
 - :func:`filtered_rows` on sinusoids: the torques come out attenuated by the zero-phase
   Butterworth filter's gain ``|H(f)|^2 = 1 / (1 + (tan(pi f dt) / tan(pi f_c dt))^(2 order))``,
-  once, and the regressor's damping column (the filtered rate, itself from the filtered angle) by that gain
-  twice, times the central difference's ``sin(2 pi f dt) / dt``.
+  once, and the regressor's damping column (the filtered rate, itself from the filtered angle)
+  by that gain twice, times the central difference's ``sin(2 pi f dt) / dt``.
 """
 
 import math
@@ -38,8 +38,9 @@ def test_the_weights_are_each_joints_noise():
     Y, beta = _rows(rng)
     u = _noisy(Y, beta, rng)
     est, cov, sigma = weighted_least_squares(Y, u)
-    np.testing.assert_allclose(sigma, SIGMA, rtol=0.15)  # the first pass finds each joint's noise (measured
-    # 11 % high on the quietest joint: the noisiest leaks into its unweighted residuals)
+    # the first pass finds each joint's noise (measured 11 % high on the quietest joint: the
+    # noisiest leaks into its unweighted residuals)
+    np.testing.assert_allclose(sigma, SIGMA, rtol=0.15)
     A, b = Y.reshape(-1, 6), u.reshape(-1)
     w = np.tile(1 / sigma ** 2, len(Y))  # the weight of each row: 1 / its joint's variance
     info = A.T @ (w[:, None] * A)
@@ -48,7 +49,7 @@ def test_the_weights_are_each_joints_noise():
     s2 = np.sum(w * (b - A @ by_hand) ** 2) / (len(b) - 6)
     np.testing.assert_allclose(cov, s2 * np.linalg.inv(info), rtol=1e-10, atol=0)
     unweighted = np.linalg.lstsq(A, b, rcond=None)[0]
-    assert np.max(np.abs(unweighted - by_hand)) > 1e3 * np.max(np.abs(est - by_hand))  # it would show
+    assert np.max(np.abs(unweighted - by_hand)) > 1e3 * np.max(np.abs(est - by_hand))  # it shows
 
 
 def test_the_estimates_scatter_as_their_standard_deviations_say():
@@ -65,17 +66,17 @@ def test_the_estimates_scatter_as_their_standard_deviations_say():
 
 
 def test_the_excitation_check_sees_the_weighted_regressor():
-    """Variance inflation ``[(V^T V)^-1]_jj``, V the weighted regressor with unit-norm columns, by hand."""
+    """Variance inflation ``[(V^T V)^-1]_jj``, V the weighted regressor (unit columns), by hand."""
     rng = np.random.default_rng(7)
     Y, _ = _rows(rng)
-    Y[:, 2, 1] *= 30  # joint 3 (the noisy one) carries most of column 1: its weight changes the inflation
+    Y[:, 2, 1] *= 30  # joint 3 (the noisy one) carries most of column 1: its weight matters
     Y[:, 2, 0] += 20 * Y[:, 2, 1]
     inflation, _ = _excitation(Y, SIGMA, "log")
     W = (Y / SIGMA[None, :, None]).reshape(-1, 6)
     V = W / np.linalg.norm(W, axis=0)
     np.testing.assert_allclose(inflation, np.diag(np.linalg.inv(V.T @ V)), rtol=1e-10)
     U = Y.reshape(-1, 6) / np.linalg.norm(Y.reshape(-1, 6), axis=0)
-    assert abs(np.diag(np.linalg.inv(U.T @ U))[0] / inflation[0] - 1) > 0.5  # unweighted, it would differ
+    assert abs(np.diag(np.linalg.inv(U.T @ U))[0] / inflation[0] - 1) > 0.5  # unweighted: differs
 
 
 def _amplitude(t, y, f):
@@ -87,7 +88,7 @@ def _amplitude(t, y, f):
 
 @pytest.mark.parametrize("held", [False, True])
 def test_filtered_rows_have_the_filters_frequency_response(robot, held):
-    rate, cutoff, freqs = 1000.0, 30.0, np.array([15.0, 30.0, 40.0])  # joint i at frequency freqs[i]
+    rate, cutoff, freqs = 1000.0, 30.0, np.array([15.0, 30.0, 40.0])  # joint i at freqs[i] (Hz)
     dt = 1 / rate
     t = np.arange(3000) * dt
     waves = np.sin(2 * math.pi * freqs * t[:, None])
@@ -95,7 +96,8 @@ def test_filtered_rows_have_the_filters_frequency_response(robot, held):
     log = Log("sines", t, theta0 + 1e-3 * waves, 2.0 * waves, rate)
     rows = filtered_rows(log, robot, cutoff, held)
     # |H|^2, the filter forwards and backwards; the bilinear transform warps f to tan(pi f dt)
-    gain = 1 / (1 + (np.tan(math.pi * freqs * dt) / math.tan(math.pi * cutoff * dt)) ** (2 * ORDER))
+    warped = np.tan(math.pi * freqs * dt) / math.tan(math.pi * cutoff * dt)
+    gain = 1 / (1 + warped ** (2 * ORDER))
     hold = np.cos(math.pi * freqs * dt) if held else 1.0  # the two-sample mean of a held torque
     got = [_amplitude(rows.t_all, rows.u_all[:, i], f) for i, f in enumerate(freqs)]
     np.testing.assert_allclose(got, 2.0 * hold * gain, rtol=1e-4)

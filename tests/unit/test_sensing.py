@@ -75,17 +75,17 @@ def test_the_law_sees_the_documented_measurement_and_acts_after_the_delay(robot,
 
 
 def test_a_geared_encoder_counts_motor_turns(robot):
-    """The encoder sits on the motor: its joint resolution is 2 pi / (counts N), worked by hand here."""
+    """The encoder sits on the motor: its joint resolution is 2 pi / (counts N), by hand here."""
     geared = Delta(dataclasses.replace(robot.params, gear_ratio=8.0))
     sensing = Sensing(encoder_counts=64, velocity_cutoff=80.0)
-    res = 2 * math.pi / (64 * 8.0)  # 0.0123 rad at the joint; the motor's 0.098 rad without the gear
+    res = 2 * math.pi / (64 * 8.0)  # 0.0123 rad at the joint; 0.098 rad at the motor
     assert sensing.resolution(geared.params) == pytest.approx(res, rel=1e-15)
     r = simulate("ctc", robot=geared, mode="sampled", duration=0.1, sensing=sensing)
     _check_the_law_saw(r, geared, sensing, res)
 
 
 def _check_the_law_saw(r, robot, sensing, res):
-    """The run's commanded torques are the law's on the measurement rebuilt with resolution ``res``."""
+    """The run's commanded torques are the law's on the measurement rebuilt at ``res`` (rad)."""
     seen = _law_inputs(r, robot, sensing, res)
     if sensing.encoder_counts:  # the angles the law saw are whole counts
         counts = seen[:, :3] / res

@@ -195,7 +195,8 @@ def test_the_disturbance_acts_beyond_the_drive_limit(robot, model, mode, measure
     c = simulate("ctc", params=params, duration=duration, mode=mode, output_rate=10000.0,
                  disturbance=SAT_DISTURBANCE)
     loop = loops.zoh_loop if mode == "sampled" else loops.rk4_loop
-    r, = loop(robot, model, [spec("ctc")], duration, disturbance_scale=SAT_DISTURBANCE, limit=SAT_LIMIT)
+    r, = loop(robot, model, [spec("ctc")], duration, disturbance_scale=SAT_DISTURBANCE,
+              limit=SAT_LIMIT)
     sat = np.mean(np.any(np.abs(r.u) > SAT_LIMIT, axis=1))
     assert sat > 0.3, sat  # the drive saturates (measured: 66 % of the samples
     # continuous, 86 % sampled)

@@ -42,18 +42,18 @@ def test_every_joints_torque_limits_the_time_scaling(tmp_path):
     col = lambda name: np.column_stack([data[f"{name}{i}"] for i in (1, 2, 3)])  # noqa: E731
     th, dth, ddth, u = col("theta"), col("dtheta"), col("ddtheta"), col("u")
     terms = ModelTerms(Delta(make_task("paper", payload=0.5).params), th, dth)
-    by_hand = (np.einsum("nij,nj->ni", terms.M, ddth) + np.einsum("nij,nj->ni", terms.C + terms.D, dth)
-               + terms.g)
+    by_hand = (np.einsum("nij,nj->ni", terms.M, ddth)
+               + np.einsum("nij,nj->ni", terms.C + terms.D, dth) + terms.g)
     limit = rec["torque_limit_Nm"]
-    np.testing.assert_allclose(u, by_hand, rtol=0, atol=1e-9 * limit)  # the file's torques are the model's
+    np.testing.assert_allclose(u, by_hand, rtol=0, atol=1e-9 * limit)  # the file's are the model's
     peak = np.max(np.abs(by_hand), axis=0) / limit
     assert np.all(peak <= PLANNING_FRACTION), peak  # on every joint
     assert peak[2] > 0.99 * PLANNING_FRACTION and np.all(peak[:2] < 0.95 * PLANNING_FRACTION), peak
-    np.testing.assert_allclose(rec["peak_torque_Nm"], peak * limit, rtol=1e-12)  # plan.json, joint by joint
+    np.testing.assert_allclose(rec["peak_torque_Nm"], peak * limit, rtol=1e-12)  # plan.json
 
     turned = plan_cycle(make_task("paper", payload=0.5, pick=_task(20.0)[0], place=_task(20.0)[1]),
                         "polynomial")
     legs = [leg["motion_time_s"] for leg in rec["legs"]]
     np.testing.assert_allclose(legs, [leg.duration for leg in turned.cycle.legs], rtol=2e-5)
-    np.testing.assert_allclose(rec["peak_torque_Nm"], np.roll(turned.verification["peaks"]["torque_Nm"], 2),
-                               rtol=1e-3)
+    turned_peaks = turned.verification["peaks"]["torque_Nm"]
+    np.testing.assert_allclose(rec["peak_torque_Nm"], np.roll(turned_peaks, 2), rtol=1e-3)
