@@ -40,6 +40,7 @@ LOOPS = "tests/validation/test_loops.py"
 IDENT = "tests/unit/test_identification_estimate.py"
 PLAN_JOINTS = "tests/validation/test_plan_joints.py"
 REPORT_TABLES = "tests/e2e/test_report_tables.py"
+METRICS = "tests/unit/test_metrics_by_hand.py"
 SAT = f"{LOOPS}::test_the_disturbance_acts_beyond_the_drive_limit"
 
 
@@ -136,6 +137,18 @@ MUTATIONS = (
              "params.gear_ratio ** 2 * params.rotor_inertia, params.damping",
              "params.gear_ratio * params.rotor_inertia, params.damping",
              ("tests/validation/test_identification.py",)),
+    Mutation("x", "the run's max_abs_torque_Nm over joints 1-2 only",
+             "deltactl/simulation/metrics.py",
+             "self._u_max = max(self._u_max, float(np.max(np.abs(u))))",
+             "self._u_max = max(self._u_max, float(np.max(np.abs(u[:, :2]))))", (METRICS,)),
+    Mutation("y", "the run's max_joint_error_rad over joints 1-2 only",
+             "deltactl/simulation/metrics.py",
+             "self._e_max = max(self._e_max, float(np.max(np.abs(e))))",
+             "self._e_max = max(self._e_max, float(np.max(np.abs(e[:, :2]))))", (METRICS,)),
+    Mutation("z", "the saturated fraction counting joint 1's torque only",
+             "deltactl/simulation/metrics.py",
+             "np.any(np.abs(u_cmd) > self.limit, axis=1)", "np.abs(u_cmd[:, 0]) > self.limit",
+             (METRICS,)),
 )
 
 

@@ -1,4 +1,4 @@
-"""Every metric of ``metrics.json`` by hand (docs/conventions.md), each joint in turn the extreme one.
+"""Every metric of ``metrics.json`` by hand (docs/conventions.md), each joint in turn the extreme.
 
 A metric that looked at some joints only, or counted a sample as saturated by one joint's
 torque alone, would agree on some of these inputs and not on others: each of the three
@@ -32,8 +32,10 @@ def _samples(joint, n=200, seed=0):
 
 def _by_hand(theta, theta_d, x, x_d, u, u_cmd):
     e, ex = theta - theta_d, np.linalg.norm(x - x_d, axis=1)
-    return {"rms_joint_error_rad": math.sqrt(np.mean(e ** 2)), "max_joint_error_rad": np.max(np.abs(e)),
-            "rms_platform_error_m": math.sqrt(np.mean(ex ** 2)), "max_platform_error_m": np.max(ex),
+    return {"rms_joint_error_rad": math.sqrt(np.mean(e ** 2)),
+            "max_joint_error_rad": np.max(np.abs(e)),
+            "rms_platform_error_m": math.sqrt(np.mean(ex ** 2)),
+            "max_platform_error_m": np.max(ex),
             "max_abs_torque_Nm": np.max(np.abs(u)),
             "torque_total_variation_Nm": np.sum(np.abs(np.diff(u, axis=0))),
             "wall_time_s": 1.5, "max_abs_commanded_torque_Nm": np.max(np.abs(u_cmd)),
