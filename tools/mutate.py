@@ -149,6 +149,17 @@ MUTATIONS = (
              "deltactl/simulation/metrics.py",
              "np.any(np.abs(u_cmd) > self.limit, axis=1)", "np.abs(u_cmd[:, 0]) > self.limit",
              (METRICS,)),
+    Mutation("aa", "the exported MJCF's armature N J_m for N^2 J_m", "deltactl/model/mjcf.py",
+             'armature="{_f(p.gear_ratio ** 2 * p.rotor_inertia)}"',
+             'armature="{_f(p.gear_ratio * p.rotor_inertia)}"',
+             ("tests/validation/test_export_mjcf.py::"
+              "test_exported_model_agrees_with_the_compiled_model",)),
+    Mutation("ab", "identified.md's value and std columns swapped",
+             "deltactl/identification/output.py",
+             'lines.append(f"| {name} | {text} | {v:.6g} | {s:.3g} | {rel} | {unit} |")',
+             'lines.append(f"| {name} | {text} | {s:.3g} | {v:.6g} | {rel} | {unit} |")',
+             ("tests/unit/test_identification_cli.py::"
+              "test_identified_md_tables_are_identified_json_under_their_headings",)),
 )
 
 

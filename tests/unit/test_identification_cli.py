@@ -124,3 +124,44 @@ def test_the_fourier_trajectory_runs_as_a_platform_path(trajectory):
     xp, xm = trajectory(t + h)[0], trajectory(t - h)[0]
     np.testing.assert_allclose((xp - xm) / (2 * h), dx, atol=1e-6)
     assert isinstance(trajectory, FourierTrajectory) and trajectory.describe()["type"] == "fourier"
+
+
+def _md_rows(text, heading):
+    """The cells of the markdown table whose header row starts with ``| heading |``."""
+    lines = text.splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith(f"| {heading} |"))
+    rows = []
+    for ln in lines[start + 2:]:
+        if not ln.startswith("|"):
+            break
+        rows.append([c.strip() for c in ln.strip().strip("|").split("|")])
+    return [c.strip() for c in lines[start].strip().strip("|").split("|")], rows
+
+
+def test_identified_md_tables_are_identified_json_under_their_headings(tmp_path, capsys,
+                                                                       trajectory):
+    """identified.md read back cell by cell: each base parameter's value, std and relative std
+    in its own column and row (as identified.json holds them), each physical one with its unit."""
+    from deltactl.contract import BASE_PARAMETERS
+
+    log = write_log(tmp_path / "log.csv", *synthetic(trajectory))
+    assert cli(capsys, log, "--out", tmp_path / "id", "--torques", "sampled")[0] == 0
+    rec = json.loads((tmp_path / "id" / "identified.json").read_text())
+    text = (tmp_path / "id" / "identified.md").read_text()
+    header, rows = _md_rows(text, "base parameter")
+    assert header == ["base parameter", "combination", "value", "std", "relative std", "unit"]
+    assert [r[0] for r in rows] == list(BASE_NAMES)
+    for (name, unit, combination), row in zip(BASE_PARAMETERS, rows):
+        v, s = rec["base_parameters"][name]["value"], rec["base_parameters"][name]["std"]
+        assert 0 < s < abs(v)  # value and std differ, so a swap of the columns would show
+        want = [combination, f"{v:.6g}", f"{s:.3g}", f"{100 * s / abs(v):.3g} %", unit]
+        assert row[1:] == want, row
+    header, rows = _md_rows(text, "parameter")
+    assert header == ["parameter", "value", "unit"]
+    assert [r[0] for r in rows] == list(PHYSICAL_NAMES)
+    units = {"m1": "kg", "m2": "kg", "mP": "kg", "I1": "kg m^2", "I2": "kg m^2",
+             "damping": "N m s/rad", "coulomb_friction": "N m"}
+    for name, value, unit in rows:
+        got = rec["parameters"][name]
+        assert value == ("cannot be recovered" if got is None else f"{got:.6g}")
+        assert unit == units[name]

@@ -19,7 +19,7 @@ from deltactl.cli.options import robot_params
 from deltactl.model.mjcf import mjcf_xml
 from tests.mj_delta import MjDelta, projected_statics
 
-#: The paper's robot and two others, as a user gives them (the last one with a --home: at the
+#: The paper's robot and three others, as a user gives them (low-gravity with a --home: at the
 #: default (0, 0, 0.7) its arms point up, 0.04 from a serial singularity).
 ROBOTS = {
     "paper": [],
@@ -27,6 +27,8 @@ ROBOTS = {
                   "I2=0.008166666666666666", "damping=0.02"],
     "low-gravity": ["L1=0.25", "L2=1.0", "R=0.3", "r=0.03", "m1=0.3", "m2=0.6", "mP=0.2", "I1=0.00625",
                     "I2=0.05", "g=3.7"],
+    # a drive: the reflected inertia N^2 J_m (0.02 kg m^2; N J_m would be 0.001) is the armature
+    "geared": ["gear_ratio=20", "rotor_inertia=5e-5"],
 }
 HOMES = {"low-gravity": (0.0, 0.0, 0.9)}
 RTOL = 1e-12
