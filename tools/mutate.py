@@ -38,7 +38,9 @@ TIME_LIMIT = 600
 LAWS = "tests/validation/test_laws.py"
 LOOPS = "tests/validation/test_loops.py"
 IDENT = "tests/unit/test_identification_estimate.py"
-PLAN_JOINTS = "tests/validation/test_plan_joints.py"
+PLAN_JOINTS = "tests/validation/test_plan_joints.py::"
+PLAN_LIMITS = PLAN_JOINTS + "test_every_joints_speed_and_jerk_limit_the_time_scaling"
+PLAN_JOINTS += "test_every_joints_torque_limits_the_time_scaling"
 REPORT_TABLES = "tests/e2e/test_report_tables.py"
 METRICS = "tests/unit/test_metrics_by_hand.py"
 SAT = f"{LOOPS}::test_the_disturbance_acts_beyond_the_drive_limit"
@@ -115,6 +117,14 @@ MUTATIONS = (
              "deltactl/planning/timescale.py",
              '"torque": np.max(np.abs(u)) / limits.torque',
              '"torque": np.max(np.abs(u[:, :2])) / limits.torque', (PLAN_JOINTS,)),
+    Mutation("ac", "the time scaling's speed check on joints 1-2 only",
+             "deltactl/planning/timescale.py",
+             '"speed": np.max(np.abs(dth)) / limits.speed',
+             '"speed": np.max(np.abs(dth[:, :2])) / limits.speed', (PLAN_LIMITS,)),
+    Mutation("ad", "the time scaling's jerk check on joints 1-2 only",
+             "deltactl/planning/timescale.py",
+             '"jerk": np.max(np.abs(jerk)) / limits.jerk',
+             '"jerk": np.max(np.abs(jerk[:, :2])) / limits.jerk', (PLAN_LIMITS,)),
     Mutation("s", "the plan's recorded peak torque of joint 3 is joint 2's",
              "deltactl/planning/verify.py",
              '"torque_Nm": np.max(np.abs(u), axis=0)',

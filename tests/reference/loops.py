@@ -112,7 +112,8 @@ def _plant(robot, Xs, u, d, limit=np.inf):
     """``[dtheta, ddtheta]`` of every loop's plant under ``clip(u, -lim, lim) + d``, batched."""
     th = np.array([X[0:3] for X in Xs])
     dth = np.array([X[3:6] for X in Xs])
-    dd = np.asarray(robot.forward_dynamics(th, dth, np.clip(u, -limit, limit) + d)).reshape(-1, 3)
+    applied = u if limit == np.inf else np.clip(u, -limit, limit)
+    dd = np.asarray(robot.forward_dynamics(th, dth, applied + d)).reshape(-1, 3)
     return [np.concatenate([a, b]) for a, b in zip(dth, dd)]
 
 
