@@ -54,10 +54,11 @@ def test_every_joints_torque_limits_the_time_scaling(tmp_path):
 
     turned = plan_cycle(make_task("paper", payload=0.5, pick=_task(20.0)[0], place=_task(20.0)[1]),
                         "polynomial")
+    # equal to the bisection's bracket (1e-5 of the time): measured equal, the peaks to 2e-15
     legs = [leg["motion_time_s"] for leg in rec["legs"]]
     np.testing.assert_allclose(legs, [leg.duration for leg in turned.cycle.legs], rtol=2e-5)
     turned_peaks = turned.verification["peaks"]["torque_Nm"]
-    np.testing.assert_allclose(rec["peak_torque_Nm"], np.roll(turned_peaks, 2), rtol=1e-3)
+    np.testing.assert_allclose(rec["peak_torque_Nm"], np.roll(turned_peaks, 2), rtol=5e-5)
 
 
 @pytest.mark.parametrize("limit, value", [("speed", 3.3), ("jerk", 3e4)])
@@ -74,4 +75,4 @@ def test_every_joints_speed_and_jerk_limit_the_time_scaling(limit, value):
     # joint 3's binds (its jerk over the 1 ms samples is 4 % below the check's over 0.5 ms)
     assert peak[2] > 0.95 * PLANNING_FRACTION and np.all(peak[:2] < 0.97 * peak[2]), peak
     np.testing.assert_allclose([leg.duration for leg in plans[0].cycle.legs],
-                               [leg.duration for leg in plans[1].cycle.legs], rtol=2e-5)
+                               [leg.duration for leg in plans[1].cycle.legs], rtol=2e-5)  # bracket
