@@ -4,9 +4,11 @@ Each mutation is one text substitution in one file of a scratch copy of the repo
 (the tracked and untracked-but-not-ignored files of the working tree, copied into a
 temporary folder; the real tree is never edited).  The pattern must occur exactly once,
 so a refactor that moves the code makes this script fail loudly instead of passing
-silently.  A mutation under ``derive/`` regenerates the scratch copy's ``generated/``
-(``PYTHONHASHSEED=0 python -m derive generated``) before its tests run, so the compiled
-model carries the bug.  The tests run with the real tree's virtual environment, with
+silently.  A mutation under ``derive/`` or of ``deltactl/contract.py`` (the manifest's source
+hash covers both) regenerates the scratch copy's ``generated/`` (``PYTHONHASHSEED=0 python -m
+derive generated``) before its tests run, so the compiled model carries the bug and the tests,
+not a library refusing to load, must catch it.
+The tests run with the real tree's virtual environment, with
 ``PYTHONPATH`` pointing at the scratch copy and ``DELTACTL_CACHE_DIR`` in a temporary
 folder seeded with the real tree's compiled units (so only the units a mutation changes
 are compiled), each mutation under a time limit.
@@ -36,6 +38,13 @@ TIME_LIMIT = 600
 
 LAWS = "tests/validation/test_laws.py"
 LOOPS = "tests/validation/test_loops.py"
+IDENT = "tests/unit/test_identification_estimate.py"
+PLAN_JOINTS = "tests/validation/test_plan_joints.py::"
+PLAN_LIMITS = PLAN_JOINTS + "test_every_joints_speed_and_jerk_limit_the_time_scaling"
+PLAN_JOINTS += "test_every_joints_torque_limits_the_time_scaling"
+REPORT_TABLES = "tests/e2e/test_report_tables.py"
+METRICS = "tests/unit/test_metrics_by_hand.py"
+SAT = f"{LOOPS}::test_the_disturbance_acts_beyond_the_drive_limit"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +58,8 @@ class Mutation:
 
     @property
     def derive(self):
-        return self.file.startswith("derive/")
+        """The generated model depends on the file: regenerate it (the manifest hashes both)."""
+        return self.file.startswith("derive/") or self.file == "deltactl/contract.py"
 
 
 MUTATIONS = (
@@ -81,6 +91,86 @@ MUTATIONS = (
              "W = ca.reshape(z, 3, 3)", "W = ca.reshape(z, 3, 3).T", (LAWS,)),
     Mutation("k", "the sampled-mode plant ignores the torque limit", "derive/closed_loop.py",
              "applied = saturate(u, limit)", "applied = u", ("tests/unit/test_sensing.py",)),
+    Mutation("l", "the encoder's joint resolution without the gear ratio (2 pi / counts)",
+             "deltactl/control/sensing.py",
+             'return 2 * math.pi / (self.encoder_counts * float(getattr(params, "gear_ratio", 1.0'
+             ')))',
+             "return 2 * math.pi / self.encoder_counts",
+             ("tests/unit/test_sensing.py::test_a_geared_encoder_counts_motor_turns",)),
+    Mutation("m", "the disturbance inside the saturation, sat(u + d) (continuous mode)",
+             "derive/closed_loop.py", "robot.forward_dynamics(saturate(u, limit) + d[:, k])",
+             "robot.forward_dynamics(saturate(u + d[:, k], limit))", (SAT,)),
+    Mutation("n", "the disturbance inside the saturation, sat(u + d) (sampled mode)",
+             "derive/closed_loop.py", "m.forward_dynamics(applied + d[:, k])",
+             "m.forward_dynamics(saturate(u + d[:, k], limit))", (SAT,)),
+    Mutation("o", "weighted least squares with the weights dropped",
+             "deltactl/identification/estimate.py", "Wj, zj = Y / sigma[None, :, None], u / sigma",
+             "Wj, zj = Y + 0 * sigma[None, :, None], u + 0 * sigma", (IDENT,)),
+    Mutation("p", "the identification's excitation check on the unweighted regressor",
+             "deltactl/identification/estimate.py",
+             "W = (Y / sigma[None, :, None]).reshape(-1, Y.shape[2])",
+             "W = Y.reshape(-1, Y.shape[2])", (IDENT,)),
+    Mutation("q", "the log's torques low-pass filtered twice (the regressor once)",
+             "deltactl/identification/logs.py", "u = scipy.signal.sosfiltfilt(sos, u, axis=0)",
+             "u = scipy.signal.sosfiltfilt(sos, scipy.signal.sosfiltfilt(sos, u, axis=0), axis=0)",
+             (IDENT,)),
+    Mutation("r", "the time scaling's torque check on joints 1-2 only",
+             "deltactl/planning/timescale.py",
+             '"torque": np.max(np.abs(u)) / limits.torque',
+             '"torque": np.max(np.abs(u[:, :2])) / limits.torque', (PLAN_JOINTS,)),
+    Mutation("ac", "the time scaling's speed check on joints 1-2 only",
+             "deltactl/planning/timescale.py",
+             '"speed": np.max(np.abs(dth)) / limits.speed',
+             '"speed": np.max(np.abs(dth[:, :2])) / limits.speed', (PLAN_LIMITS,)),
+    Mutation("ad", "the time scaling's jerk check on joints 1-2 only",
+             "deltactl/planning/timescale.py",
+             '"jerk": np.max(np.abs(jerk)) / limits.jerk',
+             '"jerk": np.max(np.abs(jerk[:, :2])) / limits.jerk', (PLAN_LIMITS,)),
+    Mutation("s", "the plan's recorded peak torque of joint 3 is joint 2's",
+             "deltactl/planning/verify.py",
+             '"torque_Nm": np.max(np.abs(u), axis=0)',
+             '"torque_Nm": np.max(np.abs(u[:, [0, 1, 1]]), axis=0)', (PLAN_JOINTS,)),
+    Mutation("t", "the animation's torque bars drawn for joints 2, 1, 3",
+             "deltactl/visual/animation.py",
+             "for bar, v in zip(self.bars, self.run.u[k]):",
+             "for bar, v in zip(self.bars, self.run.u[k][[1, 0, 2]]):",
+             ("tests/unit/test_animation.py::test_each_torque_bar_shows_its_joints_torque",)),
+    Mutation("u", "the report's metric columns shifted by one", "deltactl/visual/report.py",
+             'rows = [[lab, *[r.get(k) for k in METRIC_KEYS], r.get("complete")]',
+             'rows = [[lab, r.get("complete"), *[r.get(k) for k in METRIC_KEYS]]',
+             (REPORT_TABLES,)),
+    Mutation("v", "the report's per-run options under the wrong run's column",
+             "deltactl/visual/report.py",
+             "(k, *[f.get(k) for f in flat.values()])",
+             "(k, *[f.get(k) for f in list(flat.values())[::-1]])", (REPORT_TABLES,)),
+    Mutation("w", "the contract's reflected inertia N J_m for N^2 J_m (the regressor's pi)",
+             "deltactl/contract.py",
+             "params.gear_ratio ** 2 * params.rotor_inertia, params.damping",
+             "params.gear_ratio * params.rotor_inertia, params.damping",
+             ("tests/validation/test_identification.py",)),
+    Mutation("x", "the run's max_abs_torque_Nm over joints 1-2 only",
+             "deltactl/simulation/metrics.py",
+             "self._u_max = max(self._u_max, float(np.max(np.abs(u))))",
+             "self._u_max = max(self._u_max, float(np.max(np.abs(u[:, :2]))))", (METRICS,)),
+    Mutation("y", "the run's max_joint_error_rad over joints 1-2 only",
+             "deltactl/simulation/metrics.py",
+             "self._e_max = max(self._e_max, float(np.max(np.abs(e))))",
+             "self._e_max = max(self._e_max, float(np.max(np.abs(e[:, :2]))))", (METRICS,)),
+    Mutation("z", "the saturated fraction counting joint 1's torque only",
+             "deltactl/simulation/metrics.py",
+             "np.any(np.abs(u_cmd) > self.limit, axis=1)", "np.abs(u_cmd[:, 0]) > self.limit",
+             (METRICS,)),
+    Mutation("aa", "the exported MJCF's armature N J_m for N^2 J_m", "deltactl/model/mjcf.py",
+             'armature="{_f(p.gear_ratio ** 2 * p.rotor_inertia)}"',
+             'armature="{_f(p.gear_ratio * p.rotor_inertia)}"',
+             ("tests/validation/test_export_mjcf.py::"
+              "test_exported_model_agrees_with_the_compiled_model",)),
+    Mutation("ab", "identified.md's value and std columns swapped",
+             "deltactl/identification/output.py",
+             'lines.append(f"| {name} | {text} | {v:.6g} | {s:.3g} | {rel} | {unit} |")',
+             'lines.append(f"| {name} | {text} | {s:.3g} | {v:.6g} | {rel} | {unit} |")',
+             ("tests/unit/test_identification_cli.py::"
+              "test_identified_md_tables_are_identified_json_under_their_headings",)),
 )
 
 
