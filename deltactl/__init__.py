@@ -15,7 +15,13 @@ report), the studies (:mod:`deltactl.identification`, :mod:`deltactl.planning`,
 import warnings
 
 from deltactl._version import __version__
-from deltactl.errors import DeltactlError, GeneratedCodeError, InvalidInput, InvalidType, SimulationDiverged
+from deltactl.errors import (
+    DeltactlError,
+    GeneratedCodeError,
+    InvalidInput,
+    InvalidType,
+    SimulationDiverged,
+)
 from deltactl.model.delta import Delta
 from deltactl.model.library import model_function
 from deltactl.model.params import Params

@@ -13,7 +13,12 @@
 """
 
 from deltactl.identification.base import BaseAnalysis, base_analysis, combinations, regressor_rows
-from deltactl.identification.estimate import Identification, identified_params, identify, physical_parameters
+from deltactl.identification.estimate import (
+           Identification,
+           identified_params,
+           identify,
+           physical_parameters,
+)
 from deltactl.identification.excitation import Excitation, FourierTrajectory, design_excitation
 
 __all__ = ["BaseAnalysis", "base_analysis", "combinations", "regressor_rows", "Identification", "identify",

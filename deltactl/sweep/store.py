@@ -15,7 +15,14 @@ import numpy as np
 
 from deltactl.contract import METRIC_KEYS
 from deltactl.errors import InvalidInput
-from deltactl.fileio import Layout, append_lines, atomic_write, check_writable, foreign_entries, results_of
+from deltactl.fileio import (
+    Layout,
+    append_lines,
+    atomic_write,
+    check_writable,
+    foreign_entries,
+    results_of,
+)
 from deltactl.jsonio import dumps
 from deltactl.sweep.draws import DRAW_COLUMNS
 from deltactl.sweep.record import check_resume, read_record

@@ -19,7 +19,16 @@ from deltactl.contract import CONTROLLER_NAMES, gain_names, paper_circle, paper_
 from deltactl.control.controllers import make_controller
 from deltactl.simulation.joint_reference import joint_reference
 from deltactl.simulation.trajectories import PaperCircle
-from tests.c_build import EXAMPLES, ROOT, CModel, compile_c, install, parse_named_lines, pkg_config, run
+from tests.c_build import (
+    EXAMPLES,
+    ROOT,
+    CModel,
+    compile_c,
+    install,
+    parse_named_lines,
+    pkg_config,
+    run,
+)
 
 MANIFEST = json.loads((ROOT / "generated" / "manifest.json").read_text())
 FUNCTIONS = list(MANIFEST["functions"])

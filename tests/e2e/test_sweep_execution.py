@@ -12,7 +12,15 @@ from deltactl import sweep
 from deltactl.errors import SchedulerError
 from deltactl.sweep import draws, execution
 from deltactl.sweep.probe import probe_scheduler
-from tests.sweep_support import FAST, InProcessScheduler, cli, one_line_error, reference, rows, stub_figure
+from tests.sweep_support import (
+    FAST,
+    InProcessScheduler,
+    cli,
+    one_line_error,
+    reference,
+    rows,
+    stub_figure,
+)
 
 SHORT = dict(connect=2, handshake=1, workers=1)  # s: the bounds the tests wait for
 

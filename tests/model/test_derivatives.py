@@ -16,7 +16,13 @@ import deltactl
 from deltactl import Params
 from deltactl.contract import PARAM_NAMES, gain_slices
 from derive.derivatives import KINDS, ORDER
-from derive.registry import CLOSED_LOOP_FUNCTIONS, DIFFERENTIABLE, MODEL_FUNCTIONS, build, build_derivatives
+from derive.registry import (
+    CLOSED_LOOP_FUNCTIONS,
+    DIFFERENTIABLE,
+    MODEL_FUNCTIONS,
+    build,
+    build_derivatives,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 N_STATES = 200

@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from deltactl import Delta, Params, simulate
-from deltactl.contract import BASE_NAMES, REGRESSOR_NAMES, base_matrix, gain_slices, regressor_values
+from deltactl.contract import (
+    BASE_NAMES,
+    REGRESSOR_NAMES,
+    base_matrix,
+    gain_slices,
+    regressor_values,
+)
 
 
 def random_robot(rng):
