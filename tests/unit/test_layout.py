@@ -36,3 +36,17 @@ def test_nothing_points_outside_the_repository():
              ROOT / "Makefile", ROOT / "pyproject.toml"]
     offenders = [str(p.relative_to(ROOT)) for p in files if p.is_file() and "shared/" in p.read_text(errors="replace")]
     assert not offenders
+
+
+def test_new_code_stays_under_100_columns():
+    """ruff's E501 at 100 columns (pyproject.toml), over every file not yet wrapped."""
+    import shutil
+    import subprocess
+    import sys
+
+    ruff = shutil.which("ruff", path=str(Path(sys.executable).parent)) or shutil.which("ruff")
+    if ruff is None:
+        pytest.fail("ruff is not installed (it is a test dependency: pip install -e '.[test]')")
+    proc = subprocess.run([ruff, "check", "--select", "E501", "--quiet", "deltactl", "derive", "tests",
+                           "bench", "tools"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stdout[-3000:]
