@@ -18,7 +18,7 @@ def robot(params):
 
 
 @pytest.fixture(scope="session", autouse=True)
-def session_cache(params, tmp_path_factory):
+def session_cache(tmp_path_factory):
     """A cache for the session holding the compiled units (``make test`` builds them in build/model).
 
     Tests that load a copy of generated/ (no build/model beside it) or run the CLI in a
@@ -28,8 +28,9 @@ def session_cache(params, tmp_path_factory):
 
     from tests import seed_cache
 
-    # its own robot: a test module may define a fixture named ``robot`` of a narrower scope
-    cache = seed_cache(tmp_path_factory.mktemp("cache"), Delta(params).library)
+    # its own robot: a test module may define fixtures named ``robot`` or ``params`` of a narrower
+    # scope, or parametrize over ``params``
+    cache = seed_cache(tmp_path_factory.mktemp("cache"), Delta(Params.paper()).library)
     old = os.environ.get("DELTACTL_CACHE_DIR")
     os.environ["DELTACTL_CACHE_DIR"] = str(cache)
     yield cache

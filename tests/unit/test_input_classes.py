@@ -17,8 +17,8 @@ from tests.unit.test_cli import assert_one_line_error, cli, here  # noqa: F401
 
 
 def test_an_option_is_never_read_by_its_prefix(here, capsys):  # noqa: F811
-    rc, err = cli(["export-mjcf", "--robot", "industrial", "--out", "a.xml"], capsys)
-    assert_one_line_error(rc, err, "unrecognized arguments: --robot")
+    rc, err = cli(["export-mjcf", "--robot-par", "m1=2", "--out", "a.xml"], capsys)
+    assert_one_line_error(rc, err, "unrecognized arguments: --robot-par")
     assert not (here / "a.xml").exists()
     rc, err = cli(["simulate", "--controller", "ctc", "--dur", "0.1", "--out", "r"], capsys)
     assert_one_line_error(rc, err, "--dur")

@@ -47,10 +47,12 @@ def test_every_joints_torque_limits_the_time_scaling(tmp_path):
                + np.einsum("nij,nj->ni", terms.C + terms.D, dth) + terms.g)
     limit = rec["torque_limit_Nm"]
     np.testing.assert_allclose(u, by_hand, rtol=0, atol=1e-9 * limit)  # the file's are the model's
-    peak = np.max(np.abs(by_hand), axis=0) / limit
+    planned = rec["planned_torque_limit_Nm"]  # the limit less the torque margin kept for feedback
+    assert planned == limit * (1 - rec["torque_margin"])
+    peak = np.max(np.abs(by_hand), axis=0) / planned
     assert np.all(peak <= PLANNING_FRACTION), peak  # on every joint
     assert peak[2] > 0.99 * PLANNING_FRACTION and np.all(peak[:2] < 0.95 * PLANNING_FRACTION), peak
-    np.testing.assert_allclose(rec["peak_torque_Nm"], peak * limit, rtol=1e-12)  # plan.json
+    np.testing.assert_allclose(rec["peak_torque_Nm"], peak * planned, rtol=1e-12)  # plan.json
 
     turned = plan_cycle(make_task("paper", payload=0.5, pick=_task(20.0)[0], place=_task(20.0)[1]),
                         "polynomial")
