@@ -100,7 +100,7 @@ def estimate_seconds(kops, kind="runtime", jobs=None):
     return math.ceil(rate * max(sum(kops) / min(jobs, free), max(kops))) + 1
 
 
-def _commit(tmp, dest):
+def commit(tmp, dest):
     """Write ``tmp``'s digest beside it, then rename both into place (the library first)."""
     dfd, dtmp = tempfile.mkstemp(suffix=".sha256", dir=dest.parent)
     try:
@@ -113,7 +113,8 @@ def _commit(tmp, dest):
             os.unlink(dtmp)
 
 
-def _failed(cc, what, proc):
+def compile_error(cc, what, proc):
+    """The one-line error of a compile or link that exited non-zero."""
     first = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}, no output"])[0]
     return GeneratedCodeError(
         f"the C compiler {cc!r} failed to build {what} ({first}); check the compiler "
@@ -174,7 +175,7 @@ def adopt_objects(c_files, obj_dir, out_dir):
             fd, tmp = tempfile.mkstemp(suffix=".part", dir=out_dir)
             os.close(fd)
             shutil.copyfile(src, tmp)
-            _commit(tmp, dest)
+            commit(tmp, dest)
             n += 1
     return n
 
@@ -256,15 +257,15 @@ def build_library(
     try:
         failed = _run_all([(c, [cc, *_COMPILE, str(c), "-o", t]) for (c, _), t in zip(todo, tmps)])
         if failed:
-            raise _failed(cc, *failed)
+            raise compile_error(cc, *failed)
         for (_, o), t in zip(todo, tmps):
-            _commit(t, o)
+            commit(t, o)
         proc = subprocess.run(
             [cc, "-shared", *map(str, objs), "-o", tmps[-1], "-lm"], capture_output=True, text=True
         )
         if proc.returncode != 0:
-            raise _failed(cc, lib.name, proc)
-        _commit(tmps[-1], lib)
+            raise compile_error(cc, lib.name, proc)
+        commit(tmps[-1], lib)
     except OSError as exc:
         raise cache_error(out_dir, origin, exc) from None
     finally:

@@ -20,7 +20,15 @@ import numpy as np
 
 from deltactl.contract import CONTROLLER_NAMES, state_size
 from deltactl.errors import GeneratedCodeError, InvalidInput
-from deltactl.model.build import cache_dir, cache_error, compiler, sha256, verified
+from deltactl.model.build import (
+    cache_dir,
+    cache_error,
+    commit,
+    compile_error,
+    compiler,
+    sha256,
+    verified,
+)
 from deltactl.model.library import _locate
 
 __all__ = ["LANES", "EXACT_LAWS", "LockstepLoop", "lockstep_loop", "lockstep_flags"]
@@ -84,14 +92,8 @@ def _build(c_file, index, lanes, flags):
         proc = subprocess.run(cmd + ["-lmvec", "-lm"] if "-mavx2" in flags else cmd + ["-lm"],
                               capture_output=True, text=True)
         if proc.returncode != 0:
-            first = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[0]
-            raise GeneratedCodeError(f"the C compiler {cc!r} failed to build {c_file} ({first}); check the "
-                                     "compiler (or set CC), or run `make derive` if the file is damaged")
-        dfd, dtmp = tempfile.mkstemp(suffix=".sha256", dir=out_dir)
-        with os.fdopen(dfd, "w") as f:
-            f.write(sha256(tmp) + "\n")
-        os.replace(tmp, lib)
-        os.replace(dtmp, lib.with_name(lib.name + ".sha256"))
+            raise compile_error(cc, c_file, proc)
+        commit(tmp, lib)  # the library and its digest, as the model's units are cached
     except OSError as exc:
         raise cache_error(out_dir, origin, exc) from None
     finally:
