@@ -152,8 +152,27 @@ class _Divergence:
         return k, x, "non-finite state or torque" if not finite[k] else "left the workspace"
 
 
-def _inputs(horizon, ctrl, params, model_params, sensing):
-    """The run's vectors, torque limit and sensing (checked), for the engines."""
+def _tracking(horizon, sensing, tracking):
+    """The tracking options (checked), or None when every option is off."""
+    from deltactl.control.tracking import Tracking
+
+    if tracking is None:
+        return None
+    if not isinstance(tracking, Tracking):
+        raise InvalidType("tracking must be a deltactl.control.tracking.Tracking")
+    if tracking.default:
+        return None
+    if horizon.mode != "sampled":
+        raise InvalidInput("tracking (feed-forward, prediction, observer) applies to the sampled mode; "
+                           "use mode='sampled'")
+    if tracking.observer and (sensing is None or not sensing.measured):
+        raise InvalidInput("velocity='observer' estimates the rates from measured angles: give the "
+                           "sensing an encoder or angle noise")
+    return tracking
+
+
+def _inputs(horizon, ctrl, params, model_params, sensing, tracking=None):
+    """The run's vectors, torque limit, sensing and tracking options (checked), for the engines."""
     from deltactl.simulation.engines import Inputs
 
     if sensing is not None:
@@ -170,9 +189,15 @@ def _inputs(horizon, ctrl, params, model_params, sensing):
             raise InvalidInput(f"a delay of {sensing.delay} control periods is longer than the run "
                                f"({horizon.n // horizon.n_sub} periods)")
     period = horizon.n_sub * horizon.h
+    tracking = _tracking(horizon, sensing, tracking)
+    resolution = sensing.resolution(params) if sensing else 0.0
+    gain = None
+    if tracking is not None and tracking.observer:
+        from deltactl.control.tracking import observer_gain
+
+        gain = observer_gain(period, resolution, sensing.noise, tracking.observer_accel)
     return Inputs(params.as_vector(), model_params.as_vector(), ctrl.gains_for(model_params), params.torque_limit,
-                  sensing,
-                  sensing.resolution(params) if sensing else 0.0, sensing.filter_pole(period) if sensing else 0.0)
+                  sensing, resolution, sensing.filter_pole(period) if sensing else 0.0, tracking, gain)
 
 
 def _final_sample(horizon, eng, lib, ctrl, S, last, inputs):
@@ -187,7 +212,7 @@ def _final_sample(horizon, eng, lib, ctrl, S, last, inputs):
 
 
 def run_horizon(horizon, controller, model_params, disturbance=True, params=None, engine="compiled", sink=None,
-             sensing=None, initial=None):
+             sensing=None, initial=None, tracking=None):
     """Run one closed loop over ``horizon``; return the sink's result (``complete`` False on divergence).
 
     Parameters
@@ -205,6 +230,9 @@ def run_horizon(horizon, controller, model_params, disturbance=True, params=None
         Receives the samples (:class:`Collector` by default; see :mod:`deltactl.visual.results`).
     sensing : deltactl.control.sensing.Sensing, optional
         Encoder, noise, velocity filter and delay of the sampled mode (default ideal).
+    tracking : deltactl.control.tracking.Tracking, optional
+        Feed-forward, prediction over the delay and velocity observer of the sampled mode
+        (default every option off).
     initial : array_like, optional
         The closed-loop state ``X`` to start from (e.g. a previous run's ``final_state``, to
         continue it on a horizon with ``t0`` at its end: a robot that changes mid-run); default
@@ -222,11 +250,11 @@ def run_horizon(horizon, controller, model_params, disturbance=True, params=None
     _check_params(horizon, model_params, params)
     choice(engine, "engine", ("compiled", "python"))
     func, scale = horizon.disturbance_spec(disturbance)
-    inputs = _inputs(horizon, ctrl, params, model_params, sensing)
+    inputs = _inputs(horizon, ctrl, params, model_params, sensing, tracking)
     ctrl.check_stiffness(horizon.h, lambda: _min_mass_eig(horizon, params))
     lib = horizon.robot.library
     sink = Collector(params.torque_limit, checkpoints(horizon)) if sink is None else sink
-    eng = make_engine(lib, ctrl.name, horizon, engine, inputs.sensing)
+    eng = make_engine(lib, ctrl.name, horizon, engine, inputs.sensing, inputs.tracking)
     ref0 = horizon.reference_at_start()
     X0 = np.concatenate([ref0[0:6], ctrl.initial_state(model_params)]) if initial is None else \
         _initial(initial, eng.nx)
@@ -267,7 +295,8 @@ def run_horizon(horizon, controller, model_params, disturbance=True, params=None
     if not complete:
         message += f"; the {kept} samples before it are kept"
     res = sink.finish(wall, complete, diverged_at, message,
-                      _options(horizon, ctrl, scale, engine, params, model_params, inputs.sensing))
+                      _options(horizon, ctrl, scale, engine, params, model_params, inputs.sensing,
+                               inputs.tracking))
     res.final_state = np.asarray(S, float)[:eng.nx].copy() if complete else None
     return res
 
@@ -280,7 +309,7 @@ def _initial(X, nx):
     return X
 
 
-def _options(horizon, ctrl, scale, engine, params, model_params, sensing):
+def _options(horizon, ctrl, scale, engine, params, model_params, sensing, tracking=None):
     """The record of a run's options (``metrics.json["options"]``)."""
     timing = horizon.describe()
     options = {"controller": ctrl.name, "gains": ctrl.describe(), "duration": horizon.duration, "mismatch": None,
@@ -289,12 +318,14 @@ def _options(horizon, ctrl, scale, engine, params, model_params, sensing):
                "params": params.as_dict(), "model_params": model_params.as_dict()}
     if sensing is not None:
         options["sensing"] = sensing.describe()
+    if tracking is not None:
+        options["tracking"] = tracking.describe()
     return options
 
 
 def simulate(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *, gains=None, params=None,
              model_params=None, trajectory=None, h=1e-4, mode="continuous", control_rate=1000.0,
-             output_rate=1000.0, engine="compiled", robot=None, sensing=None):
+             output_rate=1000.0, engine="compiled", robot=None, sensing=None, tracking=None):
     """Simulate one controller tracking a platform trajectory.
 
     Parameters
@@ -331,6 +362,9 @@ def simulate(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *
         An already loaded robot for ``params``.
     sensing : deltactl.control.sensing.Sensing, optional
         Encoder, angle noise, velocity filter and delay (sampled mode; default ideal).
+    tracking : deltactl.control.tracking.Tracking, optional
+        The sampled loop's feed-forward over the period a torque acts in, prediction over the
+        delay and model-based velocity observer (default: all off, ``Tracking()``).
 
     Returns
     -------
@@ -358,7 +392,8 @@ def simulate(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *
         model_params = robot.params.scaled(mismatch)
     horizon = Horizon(robot, duration=duration, trajectory=trajectory, h=h, mode=mode, control_rate=control_rate,
                 output_rate=output_rate)
-    res = run_horizon(horizon, ctrl, model_params, disturbance=disturbance, engine=engine, sensing=sensing)
+    res = run_horizon(horizon, ctrl, model_params, disturbance=disturbance, engine=engine, sensing=sensing,
+                      tracking=tracking)
     res.options["mismatch"] = mismatch
     if not res.complete:
         raise SimulationDiverged(res.message, res)
