@@ -10,7 +10,7 @@ from deltactl.control.controllers import DEFAULT_ARCTAN_C
 from deltactl.errors import InvalidInput
 
 __all__ = ["Parser", "UsageError", "number", "integer", "gain", "robot_params", "add_run_options", "SENSING_OPTIONS",
-           "GAIN_OPTIONS", "ROBOT_HELP", "robot_preset"]
+           "GAIN_OPTIONS", "ROBOT_HELP", "robot_preset", "add_tracking_options", "tracking_options"]
 
 #: The help of every ``--robot``: a preset's name or a robot file.
 ROBOT_HELP = ("the robot: a preset (paper, default; industrial: an Autonox24 RL5 Delta with "
@@ -124,6 +124,38 @@ def robot_params(items, base=None):
     return dataclasses.replace(base or Params.paper(), **changes)
 
 
+def add_tracking_options(p):
+    """The sampled loop's tracking options (:class:`deltactl.control.tracking.Tracking`)."""
+    from deltactl.control.tracking import DEFAULT_OBSERVER_ACCEL, FEEDFORWARD, PREDICTION, VELOCITY
+
+    a = p.add_argument
+    a("--feedforward", choices=FEEDFORWARD, default=None,
+      help="sampled mode: model: the law on the reference averaged over the period its torque "
+           "acts in, plus the feedback about it (default off)")
+    a("--prediction", choices=PREDICTION, default=None,
+      help="sampled mode: model: feedback on the state predicted over the delay on the "
+           "controllers' model, with the reference at that time (default off)")
+    a("--velocity-estimate", choices=VELOCITY, default=None,
+      help="sampled mode: the rates the law sees: the filtered difference, or a model-based "
+           "observer (steady-state Kalman gain) on the measured angles (default filter)")
+    a("--observer-accel", type=number, default=None, metavar="RAD_S2",
+      help="the observer's unpredicted acceleration, standard deviation, rad/s^2 "
+           f"(default {DEFAULT_OBSERVER_ACCEL:g})")
+
+
+def tracking_options(args):
+    """The :class:`~deltactl.control.tracking.Tracking` of the command line, and whether any
+    option was given."""
+    from deltactl.control.tracking import DEFAULT_OBSERVER_ACCEL, Tracking
+
+    given = [o for o in ("feedforward", "prediction", "velocity_estimate", "observer_accel")
+             if getattr(args, o) is not None]
+    return Tracking(feedforward=args.feedforward or "off", prediction=args.prediction or "off",
+                    velocity=args.velocity_estimate or "filter",
+                    observer_accel=DEFAULT_OBSERVER_ACCEL if args.observer_accel is None
+                    else args.observer_accel), given
+
+
 def add_run_options(p):
     """The options of ``simulate`` and ``compare`` (those left unset take the ``--robot`` preset's values)."""
     a = p.add_argument
@@ -150,6 +182,7 @@ def add_run_options(p):
     a("--delay", type=integer, default=None, metavar="PERIODS",
       help="sampled mode: control periods between measurement and torque")
     a("--seed", type=integer, default=None, help="seed of the angle noise")
+    add_tracking_options(p)
     a("--output-rate", type=number, default=1000.0, help="rate of the written samples, Hz (default 1000)")
     a("--switching", choices=("sgn", "arctan"), default="sgn",
       help="SMC switching function (default sgn, as eq. 17 prints it)")

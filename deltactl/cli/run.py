@@ -6,7 +6,13 @@ from pathlib import Path
 import numpy as np
 
 from deltactl._version import __version__
-from deltactl.cli.options import GAIN_OPTIONS, SENSING_OPTIONS, robot_params, robot_preset
+from deltactl.cli.options import (
+    GAIN_OPTIONS,
+    SENSING_OPTIONS,
+    robot_params,
+    robot_preset,
+    tracking_options,
+)
 from deltactl.control.controllers import CONTROLLERS, PAPER_CONTROLLERS, make_controller
 from deltactl.errors import InvalidInput, SimulationDiverged
 from deltactl.fileio import StagedFolder
@@ -84,6 +90,18 @@ def _sensing(args, pre, mode):
     return dataclasses.replace(pre.sensing, **given)
 
 
+def _tracking(args, mode, sensing):
+    """The tracking options of the command line, checked against the mode and the sensing."""
+    tracking, given = tracking_options(args)
+    if mode != "sampled" and given:
+        raise InvalidInput(f"--{given[0].replace('_', '-')} applies to the sampled mode; "
+                           "add --mode sampled")
+    if tracking.observer and not sensing.measured:
+        raise InvalidInput("--velocity-estimate observer estimates the rates from measured angles: "
+                           "give the robot an encoder or angle noise (--encoder-counts, --noise)")
+    return tracking
+
+
 def _setup(args, names):
     """Validate every option, then build the robot, the horizon, the controllers and the run's conditions."""
     from deltactl.model.delta import Delta
@@ -132,7 +150,7 @@ def provenance(robot):
 
 
 def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, figures=None,
-             model_file=None):
+             model_file=None, tracking=None):
     """Run one controller into ``folder`` (streamed; its figure by ``figures``); return its result."""
     from deltactl.simulation.runner import checkpoints, run_horizon
 
@@ -142,7 +160,8 @@ def _run_one(horizon, ctrl, model, dist, folder, prov, mismatch, sensing=None, f
                        commanded=np.isfinite(params.torque_limit)
                        or bool(sensing and sensing.delay), checkpoints=checkpoints(horizon))
     try:
-        res = run_horizon(horizon, ctrl, model, disturbance=dist, sink=writer, sensing=sensing)
+        res = run_horizon(horizon, ctrl, model, disturbance=dist, sink=writer, sensing=sensing,
+                          tracking=tracking)
     finally:
         writer.close()
     res.options["mismatch"] = mismatch
@@ -183,6 +202,7 @@ def run(args, stdout, stderr):
     _refuse_other_kind(staged.dest, compare)
     staged.check(args.force)  # before any work: nothing of a refused run is computed or written
     horizon, ctrls, model, dist, sensing = _setup(args, names)
+    tracking = _tracking(args, horizon.mode, sensing)
     prov, say = provenance(horizon.robot), _Printer(stdout)
     results, current, t0 = {}, None, time.perf_counter()
     # compare draws its four figures in two worker processes while the runs go on
@@ -192,7 +212,7 @@ def run(args, stdout, stderr):
                 current = name
                 folder = staged.path / name if compare else staged.path
                 results[name] = res = _run_one(horizon, ctrls[name], model, dist, folder, prov, args.mismatch,
-                                               sensing, figures, args.model)
+                                               sensing, figures, args.model, tracking)
                 say(_line(name, res, staged.dest / name if compare else staged.dest))
             if compare:
                 current = "the comparison files"
