@@ -45,14 +45,28 @@ def _industrial_kw(robot):
 def test_prediction_over_the_delay_recovers_the_loop_without_delay(robot, controller, measured):
     free = simulate(controller, robot=robot, **EXACT)
     late = simulate(controller, robot=robot, sensing=Sensing(delay=1), **EXACT)
-    kept = simulate(controller, robot=robot, sensing=Sensing(delay=1),
-                    tracking=Tracking(prediction="model"), **EXACT)
+    kept = simulate(
+        controller,
+        robot=robot,
+        sensing=Sensing(delay=1),
+        tracking=Tracking(prediction="model"),
+        **EXACT,
+    )
     err = np.max(np.abs(kept.theta - free.theta))
-    measured(f"prediction over one period of delay vs no delay, exact model, {controller}", err, "rad")
+    measured(
+        f"prediction over one period of delay vs no delay, exact model, {controller}", err, "rad"
+    )
     assert err < 1e-12  # measured 2.2e-16
-    assert np.max(np.abs(late.theta - free.theta)) > 1e-6  # the delay alone costs (measured 2.9e-4 rad)
-    both = simulate(controller, robot=robot, sensing=Sensing(delay=1),
-                    tracking=Tracking(feedforward="model", prediction="model"), **EXACT)
+    assert (
+        np.max(np.abs(late.theta - free.theta)) > 1e-6
+    )  # the delay alone costs (measured 2.9e-4 rad)
+    both = simulate(
+        controller,
+        robot=robot,
+        sensing=Sensing(delay=1),
+        tracking=Tracking(feedforward="model", prediction="model"),
+        **EXACT,
+    )
     ff = simulate(controller, robot=robot, tracking=Tracking(feedforward="model"), **EXACT)
     assert np.max(np.abs(both.theta - ff.theta)) < 1e-12  # the feed-forward's period moves too
 
@@ -61,7 +75,9 @@ def test_the_feedforward_alone_tracks_on_the_exact_model(robot, measured):
     ctc = {"Kp": 1e-9, "Kd": 1e-9}  # no feedback to speak of
     kw = dict(robot=robot, gains=ctc, **EXACT)
     held = simulate("ctc", **kw).metrics["rms_platform_error_m"]
-    fed = simulate("ctc", tracking=Tracking(feedforward="model"), **kw).metrics["rms_platform_error_m"]
+    fed = simulate("ctc", tracking=Tracking(feedforward="model"), **kw).metrics[
+        "rms_platform_error_m"
+    ]
     measured("feed-forward alone (gains ~0, exact model), rms platform error", fed, "m")
     assert fed < held / 50  # measured 5.9e-7 m against 4.7e-4 m
 
@@ -77,8 +93,13 @@ def _estimates(robot, tracking, monkeypatch):
         return est, extra
 
     monkeypatch.setattr(sampled.SampledPython, "_measure", spy)
-    simulate("ctc", sensing=_real(), tracking=tracking, engine="python", **dict(_industrial_kw(robot),
-                                                                            duration=0.1))
+    simulate(
+        "ctc",
+        sensing=_real(),
+        tracking=tracking,
+        engine="python",
+        **dict(_industrial_kw(robot), duration=0.1),
+    )
     true, est = (np.array(a) for a in zip(*seen))
     return float(np.sqrt(np.mean((est - true)[20:] ** 2)))
 
@@ -92,8 +113,13 @@ def test_the_observer_estimates_the_rates_better_than_the_filter(industrial, mon
 
 @pytest.mark.parametrize("controller", ["ctc", "actc"])
 def test_compiled_equals_python_with_every_option_on(industrial, controller, measured):
-    kw = dict(_industrial_kw(industrial), duration=0.05, sensing=_real(delay=2),
-              tracking=Tracking.all(), output_rate=10000.0)
+    kw = dict(
+        _industrial_kw(industrial),
+        duration=0.05,
+        sensing=_real(delay=2),
+        tracking=Tracking.all(),
+        output_rate=10000.0,
+    )
     a = simulate(controller, **kw)
     b = simulate(controller, engine="python", **kw)
     err = max(np.max(np.abs(a.theta - b.theta)), np.max(np.abs(a.u - b.u)) / np.max(np.abs(b.u)))
@@ -121,7 +147,9 @@ def test_bad_options_are_refused(robot):
     with pytest.raises(InvalidInput, match="sampled mode"):
         simulate("ctc", robot=robot, duration=0.1, tracking=Tracking(feedforward="model"))
     with pytest.raises(InvalidInput, match="measured angles"):
-        simulate("ctc", robot=robot, duration=0.1, mode="sampled", tracking=Tracking(velocity="observer"))
+        simulate(
+            "ctc", robot=robot, duration=0.1, mode="sampled", tracking=Tracking(velocity="observer")
+        )
     with pytest.raises(InvalidInput, match="feedforward"):
         Tracking(feedforward="plan")
     with pytest.raises(InvalidInput, match="observer_accel"):
@@ -130,13 +158,16 @@ def test_bad_options_are_refused(robot):
     assert 0 < k[0] <= 1 and k[1] > 0
 
 
-@pytest.mark.parametrize("args, word", [
-    (["--feedforward", "plan"], "--feedforward"),
-    (["--prediction", "yes"], "--prediction"),
-    (["--velocity-estimate", "kalman"], "--velocity-estimate"),
-    (["--observer-accel", "-1", "--velocity-estimate", "observer"], "observer_accel"),
-    (["--robot", "paper", "--feedforward", "model"], "sampled mode"),
-])
+@pytest.mark.parametrize(
+    "args, word",
+    [
+        (["--feedforward", "plan"], "--feedforward"),
+        (["--prediction", "yes"], "--prediction"),
+        (["--velocity-estimate", "kalman"], "--velocity-estimate"),
+        (["--observer-accel", "-1", "--velocity-estimate", "observer"], "observer_accel"),
+        (["--robot", "paper", "--feedforward", "model"], "sampled mode"),
+    ],
+)
 def test_the_command_line_refuses_in_one_line(args, word, tmp_path, capsys):
     base = ["simulate", "--controller", "ctc", "--robot", "industrial", "--duration", "0.01"]
     assert main(base + args + ["--out", str(tmp_path / "r")]) == 2
@@ -153,6 +184,10 @@ def test_a_robot_file_does_not_take_the_options(tmp_path, capsys):
 
 
 def test_the_options_are_recorded(industrial):
-    r = simulate("ctc", sensing=_real(), tracking=Tracking.all(),
-                 **dict(_industrial_kw(industrial), duration=0.01))
+    r = simulate(
+        "ctc",
+        sensing=_real(),
+        tracking=Tracking.all(),
+        **dict(_industrial_kw(industrial), duration=0.01),
+    )
     assert r.options["tracking"] == dataclasses.asdict(Tracking.all())
