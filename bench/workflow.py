@@ -10,8 +10,10 @@
 5. ``plan`` the standard cycle on the identified model (``--model ident/robot.toml``, the default
    torque margin); and, for the rate, the true robot's minimum-time cycle (``--torque-margin 0``).
 6. ``simulate`` CTC on the true robot with real sensing along the plan, its controllers' model the
-   identified one; beside it the nominal model, and the paper's controllers (SMC, NN-SMC).
-7. ``report`` of the tracking folder.
+   identified one, with the sampled loop's tracking options (feed-forward, prediction over the
+   delay, velocity observer) each alone and all together; beside it the nominal model, adaptive
+   CTC, and the paper's controllers (SMC, NN-SMC) without them.
+7. ``report`` of the CTC run with every option.
 
 Everything goes to ``workflow/`` under the repository (``--out DIR`` elsewhere); the summary is
 printed and written to ``workflow/summary.md``.
@@ -39,6 +41,25 @@ TRUE_FACTORS = {
     "coulomb_friction": 1.25,
 }
 TRUE_PAYLOAD = 0.5
+
+#: The tracking options of each row of the ablation (docs/workflow.md).
+ABLATION = {
+    "none": (),
+    "+feed-forward": ("--feedforward", "model"),
+    "+prediction": ("--prediction", "model"),
+    "+observer": ("--velocity-estimate", "observer"),
+    "all": ("--feedforward", "model", "--prediction", "model", "--velocity-estimate", "observer"),
+}
+
+#: The tracking runs: controller, the controllers' model, the tracking options.
+TRACKING_RUNS = (
+    *[("ctc", "identified", None, parts) for parts in ABLATION],
+    ("ctc", "nominal", "industrial", "all"),
+    ("actc", "identified", None, "all"),
+    ("actc", "identified", None, "none"),
+    ("smc", "identified", None, "none"),
+    ("nnsmc", "identified", None, "none"),
+)
 
 
 def run(*args):
@@ -122,14 +143,10 @@ def main(argv=None):
     run("plan", "--robot", true, "--torque-margin", 0, "--out", out / "plan-true-min", "--force")
     cycle = json.loads((out / "plan" / "plan.json").read_text())["cycle_time_s"]
     fastest = json.loads((out / "plan-true-min" / "plan.json").read_text())["cycle_time_s"]
-    rows = []
-    for name, model, controller in (
-        ("identified", out / "ident" / "robot.toml", "ctc"),
-        ("nominal", "industrial", "ctc"),
-        ("identified", out / "ident" / "robot.toml", "smc"),
-        ("identified", out / "ident" / "robot.toml", "nnsmc"),
-    ):
-        folder = out / f"track-{controller}-{name}"
+    ident = out / "ident" / "robot.toml"
+    rows, ablation = [], []
+    for controller, name, model, parts in TRACKING_RUNS:
+        folder = out / f"track-{controller}-{name}-{parts}"
         run(
             "simulate",
             "--controller",
@@ -137,34 +154,44 @@ def main(argv=None):
             "--robot",
             true,
             "--model",
-            model,
+            ident if name == "identified" else model,
             "--trajectory",
             out / "plan" / "trajectory.csv",
             "--duration",
             f"{cycle:.3f}",
             "--no-disturbance",
+            *ABLATION[parts],
             "--out",
             folder,
             "--force",
         )
         m = metrics(folder)
-        rows.append(
-            f"| {controller} | {name} | {1e3 * m['place_error_m']:.3g} | "
-            f"{1e3 * m['pick_error_m']:.3g} | "
+        cells = (
+            f"{1e3 * m['place_error_m']:.3g} | {1e3 * m['pick_error_m']:.3g} | "
             f"{1e3 * m['rms_platform_error_m']:.3g} | {m['max_abs_commanded_torque_Nm']:.4g} | "
             f"{m['saturated_fraction']:.2f} |"
         )
-    run("report", out / "track-ctc-identified")
+        if (controller, name) == ("ctc", "identified"):
+            ablation.append(f"| {parts} | {cells}")
+        if parts in ("none", "all") and not (controller == "ctc" and parts == "none"):
+            rows.append(f"| {controller} | {name} | {parts} | {cells}")
+    run("report", out / "track-ctc-identified-all")
     lines = [
         f"true robot {true.name}; identified model {out / 'ident' / 'robot.toml'}",
         f"plan on the identified model at the default margin: {cycle:.3f} s, "
         f"{100 * fastest / cycle:.1f} % of the true robot's minimum-time rate ({fastest:.3f} s)",
         "",
-        "| controller | model | place_error_m (mm) | pick_error_m (mm) | "
-        "rms platform error (mm) | "
-        "max commanded torque (N m) | saturated fraction |",
-        "|---|---|---:|---:|---:|---:|---:|",
+        "| controller | model | tracking | place_error_m (mm) | pick_error_m (mm) | "
+        "rms platform error (mm) | max commanded torque (N m) | saturated fraction |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
         *rows,
+        "",
+        "CTC on the identified model, what each part of the tracking buys:",
+        "",
+        "| tracking | place_error_m (mm) | pick_error_m (mm) | rms platform error (mm) | "
+        "max commanded torque (N m) | saturated fraction |",
+        "|---|---:|---:|---:|---:|---:|",
+        *ablation,
         "",
         f"whole workflow: {time.perf_counter() - t0:.0f} s",
     ]
