@@ -233,7 +233,7 @@ def _per_run(values):
 def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *, gains=None, params=None,
                   model_params=None, trajectory=None, h=1e-4, mode="continuous", control_rate=1000.0,
                   output_rate=1000.0, engine="lockstep", robot=None, sensing=None, lanes=LANES,
-                  trajectories=False):
+                  trajectories=False, tracking=None):
     """Simulate many runs of :func:`~deltactl.simulation.runner.simulate`, in lockstep batches.
 
     ``controller``, ``duration``, ``mismatch``, ``disturbance``, ``gains``, ``params`` and
@@ -263,9 +263,9 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
 
     if engine not in ("lockstep", "compiled", "python"):
         raise InvalidInput(f"engine={engine!r}: give 'lockstep', 'compiled' or 'python'")
-    if engine == "lockstep" and (mode != "continuous" or sensing is not None):
-        raise InvalidInput("the lockstep engine runs the continuous mode with ideal sensing; for mode='sampled' "
-                           "or sensing give engine='compiled'")
+    if engine == "lockstep" and (mode != "continuous" or sensing is not None or tracking is not None):
+        raise InvalidInput("the lockstep engine runs the continuous mode with ideal sensing; for mode='sampled', "
+                           "sensing or tracking give engine='compiled'")
     runs = _per_run({k: v for k, v in zip(_PER_RUN, (controller, duration, mismatch, disturbance, gains, params,
                                                       model_params))})
     for r in runs:
@@ -291,7 +291,8 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
             outs = run_many(hz, runs[idx[0]]["controller"], batch, lanes, trajectories)
         else:
             outs = [run_horizon(hz, runs[i]["controller"], runs[i]["model_params"], runs[i]["disturbance"],
-                                params=runs[i]["params"], engine=engine, sensing=sensing) for i in idx]
+                                params=runs[i]["params"], engine=engine, sensing=sensing, tracking=tracking)
+                    for i in idx]
         for i, res in zip(idx, outs):
             res.options["mismatch"] = runs[i]["mismatch"]
             results[i] = res

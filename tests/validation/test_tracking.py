@@ -191,3 +191,19 @@ def test_the_options_are_recorded(industrial):
         **dict(_industrial_kw(industrial), duration=0.01),
     )
     assert r.options["tracking"] == dataclasses.asdict(Tracking.all())
+
+
+def test_simulate_many_takes_the_options(industrial):
+    from deltactl import simulate_many
+
+    kw = dict(_industrial_kw(industrial), duration=0.02, sensing=_real(), tracking=Tracking.all())
+    one = simulate("ctc", **kw)
+    kw.pop("robot")
+    many = simulate_many(
+        "ctc", params=[industrial.params] * 2, robot=industrial, engine="compiled", **kw
+    )
+    assert [r.metrics["rms_platform_error_m"] for r in many] == [
+        one.metrics["rms_platform_error_m"]
+    ] * 2
+    with pytest.raises(InvalidInput, match="tracking"):
+        simulate_many("ctc", params=[industrial.params], tracking=Tracking.all())
