@@ -96,6 +96,8 @@ def _tracking(args, mode, sensing):
     if mode != "sampled" and given:
         raise InvalidInput(f"--{given[0].replace('_', '-')} applies to the sampled mode; "
                            "add --mode sampled")
+    if args.observer_accel is not None and not tracking.observer:
+        raise InvalidInput("--observer-accel sets the observer's gain: add --velocity-estimate observer")
     if tracking.observer and not sensing.measured:
         raise InvalidInput("--velocity-estimate observer estimates the rates from measured angles: "
                            "give the robot an encoder or angle noise (--encoder-counts, --noise)")

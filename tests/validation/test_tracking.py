@@ -166,6 +166,7 @@ def test_bad_options_are_refused(robot):
         (["--velocity-estimate", "kalman"], "--velocity-estimate"),
         (["--observer-accel", "-1", "--velocity-estimate", "observer"], "observer_accel"),
         (["--robot", "paper", "--feedforward", "model"], "sampled mode"),
+        (["--observer-accel", "5"], "--velocity-estimate observer"),
     ],
 )
 def test_the_command_line_refuses_in_one_line(args, word, tmp_path, capsys):
