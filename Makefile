@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 .PHONY: study derive test bench tables real-robot identification adaptive planning workflow lint clean example lib \
-  install c-check mutate lock model model-derivatives memory
+  install c-check mutate lock model model-derivatives memory lockstep
 JOBS := $(shell nproc 2>/dev/null || echo 2)
 .SECONDEXPANSION:
 
@@ -53,10 +53,19 @@ derive: $(STAMP)
 	PYTHONHASHSEED=0 $(PY) -m derive generated
 
 # Everything the tests load or link is built first, outside their time limits: the C library,
-# the model with its derivative code (build/model), the C example.
+# the model with its derivative code and the lockstep loops (build/model), the C example.  The
+# tests then run in $(JOBS) processes (pytest-xdist), a test file to a process.
 test: $(STAMP)
 	$(MAKE) --no-print-directory -j$(JOBS) lib model build/examples/mass_matrix
-	$(PY) -m pytest
+	$(MAKE) --no-print-directory lockstep
+	$(PY) -m pytest -n $(JOBS) --dist loadfile
+
+# Every controller's lockstep loop (default lanes), compiled beside the model for the tests' caches.
+LOCKSTEP_STAMP := build/model/.lockstep
+lockstep: $(LOCKSTEP_STAMP)
+$(LOCKSTEP_STAMP): $(MODEL_STAMP) generated/deltactl_lockstep.c
+	$(PY) tools/prebuild_lockstep.py build/model --jobs $(JOBS)
+	touch $@
 
 build/examples/mass_matrix: examples/mass_matrix.c generated/deltactl_model_robot.c generated/deltactl_model.h
 	@mkdir -p build/examples

@@ -66,12 +66,19 @@ def rng():
 
 
 _MEASURED = {}
+_PENDING = []  # this process's figures since its last report (pytest-xdist sends them to the controller)
+_PROPERTY = "deltactl_measured"
+
+
+def _keep(label, value, unit):
+    old = _MEASURED.get(label, (-np.inf, unit))[0]
+    _MEASURED[label] = (max(old, float(value)), unit)
 
 
 def record(label, value, unit=""):
     """Keep the worst (largest) value per label for the end-of-run report (the README quotes these)."""
-    old = _MEASURED.get(label, (-np.inf, unit))[0]
-    _MEASURED[label] = (max(old, float(value)), unit)
+    _keep(label, value, unit)
+    _PENDING.append((label, float(value), unit))
 
 
 def within_bound(label, value, bound, unit=""):
@@ -93,6 +100,23 @@ def measured():
 def within():
     """``within(label, value, bound, unit)``: :func:`within_bound` as a fixture."""
     return within_bound
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Attach the figures a test recorded to its report, which xdist carries to the controller."""
+    outcome = yield
+    report = outcome.get_result()
+    if _PENDING:
+        report.user_properties.extend((_PROPERTY, m) for m in _PENDING)
+        _PENDING.clear()
+
+
+def pytest_runtest_logreport(report):
+    """Gather the figures of reports from every process (keeping the worst value is idempotent)."""
+    for name, m in report.user_properties:
+        if name == _PROPERTY:
+            _keep(*m)
 
 
 def pytest_terminal_summary(terminalreporter):
