@@ -1,6 +1,7 @@
 """Helpers of the sweep tests: short runs, rows without wall times, the CLI in-process, a scheduler in a thread."""
 
 import asyncio
+import re
 import threading
 from pathlib import Path
 
@@ -10,6 +11,18 @@ from deltactl.cli import main
 #: Short runs (0.05 s = 500 RK4 steps) keep the tests fast; the code path is the paper-length one.
 FAST = dict(duration=0.05, h=1e-4, progress=False)
 WALL = sweep.CSV_COLUMNS.index("wall_time_s")
+
+
+#: The lines a first-use build prints on stderr (``deltactl/model/build.py``: ``deltactl: compiling
+#: LABEL (...), about N s, once, into DIR ...``; ``deltactl/simulation/lockstep.py``: ``deltactl:
+#: compiling the lockstep CTRL loop ...`` then ``deltactl: compiled in N s``).  Which test builds a
+#: loop first depends on the order the tests run in (and on the xdist worker), so stderr checks skip them.
+BUILD_ANNOUNCEMENT = re.compile(r"deltactl: (compiling .+|compiled in \d+(\.\d+)? s)")
+
+
+def without_builds(lines):
+    """``lines`` (stderr, split) without the announcements of a first-use build."""
+    return [line for line in lines if not BUILD_ANNOUNCEMENT.fullmatch(line.strip())]
 
 
 def rows(out):
@@ -32,15 +45,19 @@ def stub_figure(monkeypatch):
 
 
 def cli(capsys, *args):
-    """``deltactl sweep ARGS`` in this process: (exit code, stdout, stderr lines)."""
+    """``deltactl sweep ARGS`` in this process: (exit code, stdout, stderr lines but build announcements)."""
     code = main(["sweep", "--no-progress", *map(str, args)])
     cap = capsys.readouterr()
-    return code, cap.out, cap.err.strip().splitlines()
+    return code, cap.out, without_builds(cap.err.strip().splitlines())
 
 
 def one_line_error(code, err, *words):
-    """Assert exit code 2 and exactly one ``deltactl: error:`` line on stderr holding ``words``."""
+    """Assert exit code 2 and exactly one ``deltactl: error:`` line on stderr holding ``words``.
+
+    A first-use build's announcements (:data:`BUILD_ANNOUNCEMENT`) before it are not counted.
+    """
     assert code == 2, err
+    err = without_builds(err)
     assert len(err) == 1 and err[0].startswith("deltactl: error: "), err
     for w in words:
         assert w in err[0], (w, err[0])

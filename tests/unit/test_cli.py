@@ -14,6 +14,7 @@ import pytest
 from deltactl.cli import main
 from deltactl.jsonio import limit
 from tests import ROOT, seed_cache
+from tests.sweep_support import without_builds
 
 
 def cli(args, capsys, code=None):
@@ -27,7 +28,7 @@ def cli(args, capsys, code=None):
 
 def assert_one_line_error(rc, err, *words):
     assert rc == 2, (rc, err)
-    lines = err.strip().splitlines()
+    lines = without_builds(err.strip().splitlines())  # a first-use build may announce itself first
     assert len(lines) == 1, err
     assert lines[0].startswith("deltactl: error: ")
     assert "Traceback" not in err

@@ -8,6 +8,7 @@ import pytest
 from deltactl import simulate
 from deltactl.cli import main
 from deltactl.visual import results
+from tests.sweep_support import without_builds
 
 
 def run(capsys, *args):
@@ -17,6 +18,7 @@ def run(capsys, *args):
 
 
 def one_line(code, err, *words):
+    err = without_builds(err)  # a first-use build may announce itself first
     assert code == 2 and len(err) == 1 and err[0].startswith("deltactl: error: "), err
     for w in words:
         assert w in err[0], (w, err[0])
