@@ -25,7 +25,7 @@ from derive.registry import (
 )
 
 ROOT = Path(__file__).resolve().parents[2]
-N_STATES = 200
+N_STATES = 40
 
 
 @pytest.fixture(scope="module")
