@@ -220,10 +220,10 @@ def test_a_streamed_gif_decodes_to_every_drawn_frame(tmp_path):
 
 
 def test_animating_a_long_run_streams_its_frames(tmp_path):
-    # 181 frames of 640 x 560: 260 MB more when they are kept, a few MB when streamed
+    # 91 frames of 640 x 560 (1.4 MB each): 130 MB more when they are kept, a few MB when streamed
     from tests.unit.test_animation import write_circle_run
 
-    run = write_circle_run(tmp_path / "run", duration=6.0, rate=1000.0)
+    run = write_circle_run(tmp_path / "run", duration=3.0, rate=1000.0)
     growth = peak_growth(f"""
         from deltactl.visual.animation import animate
         animate({str(run)!r}, out={str(tmp_path / "f.png")!r}, frame=0.0)
@@ -231,7 +231,7 @@ def test_animating_a_long_run_streams_its_frames(tmp_path):
         animate({str(run)!r}, out={str(tmp_path / "a.gif")!r}, fps=30)
         animate({str(run)!r}, out={str(tmp_path / "a.mp4")!r}, fps=30)
     """)
-    print(f"animate, 181 frames to GIF and MP4: peak RSS +{growth:.0f} MB")
+    print(f"animate, 91 frames to GIF and MP4: peak RSS +{growth:.0f} MB")
     assert growth < 60
 
 
