@@ -40,8 +40,9 @@ def test_every_written_json_is_strict(tmp_path, capsys, trajectory):  # noqa: F8
     code, err = run(capsys, "simulate", "--controller", "ctc", "--Kp", "1e9", "--duration", "0.05",
                     "--out", tmp_path / "div")
     assert code != 0 and "diverged" in err, err
+    # sampled mode: the scalar engine, no first-use compile of the lockstep actc loop (12 s of CPU)
     assert run(capsys, "sweep", "--no-progress", "--samples", 2, "--controllers", "actc", "--scheduler", "serial",
-               "--duration", "0.05", "--out", tmp_path / "sw")[0] == 0
+               "--mode", "sampled", "--duration", "0.05", "--out", tmp_path / "sw")[0] == 0
     assert run(capsys, "plan", "--method", "cycloidal", "--out", tmp_path / "plan")[0] == 0
     log = write_log(tmp_path / "log.csv", *synthetic(trajectory))
     assert run(capsys, "identify", log, "--out", tmp_path / "id")[0] == 0
@@ -84,7 +85,7 @@ def test_non_finite_values_are_written_as_null():
 def test_an_older_sweep_json_with_infinity_still_resumes(tmp_path, capsys):
     """A sweep.json written before strict JSON (``Infinity``) resumes with the same options."""
     args = ("sweep", "--no-progress", "--samples", 1, "--controllers", "actc", "--scheduler", "serial",
-            "--duration", "0.05", "--out", tmp_path / "sw")
+            "--mode", "sampled", "--duration", "0.05", "--out", tmp_path / "sw")  # sampled: no lockstep compile
     assert run(capsys, *args)[0] == 0
     meta = tmp_path / "sw" / "sweep.json"
     rec = strict(meta)
