@@ -13,6 +13,7 @@ import pytest
 
 from deltactl.cli import main
 from deltactl.progress import Progress
+from tests.sweep_support import without_builds
 
 from .test_identification_cli import synthetic, trajectory, write_log  # noqa: F401  (trajectory: a fixture)
 
@@ -54,7 +55,9 @@ def test_commands_are_quiet_when_stderr_is_not_a_terminal(tmp_path, capsys, traj
     assert main(["simulate", "--controller", "ctc", "--duration", "0.05", "--out", str(tmp_path / "s")]) == 0
     assert main(["animate", str(tmp_path / "s"), "--fps", "20"]) == 0
     out = capsys.readouterr()
-    assert out.err == "" and "excitation:" in out.out and "plan:" in out.out
+    # nothing but, if this session has not built them yet, a first-use build's announcements
+    assert without_builds(out.err.splitlines()) == [], out.err
+    assert "excitation:" in out.out and "plan:" in out.out
 
 
 @pytest.mark.timeout(300)
