@@ -4,6 +4,7 @@
 generated C compiles nothing); each test module installs it into its own temporary prefix.
 """
 
+import contextlib
 import ctypes
 import fcntl
 import shlex
@@ -25,14 +26,21 @@ def run(cmd, timeout=600, **kw):
     return proc
 
 
-def install(prefix):
-    """``make lib`` (serialised by a lock on build/, so parallel test processes share one build), then
-    ``make install PREFIX=prefix``; returns ``prefix``."""
+@contextlib.contextmanager
+def build_lock():
+    """Hold the lock on the checkout's build/ (``make`` runs there are serialised across test processes)."""
     (ROOT / "build").mkdir(exist_ok=True)
     with open(ROOT / "build" / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
+        yield
+
+
+def install(prefix):
+    """``make lib``, then ``make install PREFIX=prefix``, both under :func:`build_lock` (parallel test
+    processes share one build, and install may remake what lib makes); returns ``prefix``."""
+    with build_lock():
         run(["make", "-s", "-j2", "lib"], cwd=ROOT)
-    run(["make", "-s", "install", f"PREFIX={prefix}"], cwd=ROOT)
+        run(["make", "-s", "install", f"PREFIX={prefix}"], cwd=ROOT)
     return Path(prefix)
 
 

@@ -3,7 +3,7 @@
 import subprocess
 
 from tests import ROOT
-from tests.c_build import install, run
+from tests.c_build import build_lock, install, run
 
 
 def test_a_prefix_with_spaces_is_one_folder(tmp_path):
@@ -20,7 +20,8 @@ def test_a_prefix_with_spaces_is_one_folder(tmp_path):
 def test_a_relative_prefix_with_spaces_is_under_the_checkout(tmp_path):
     rel = f"build/test install {tmp_path.name}"
     try:
-        run(["make", "-s", "install", f"PREFIX={rel}"], cwd=ROOT)
+        with build_lock():  # make runs in the shared build/
+            run(["make", "-s", "install", f"PREFIX={rel}"], cwd=ROOT)
         assert (ROOT / rel / "include" / "deltactl_model.h").is_file()
     finally:
         subprocess.run(["rm", "-rf", str(ROOT / rel)])

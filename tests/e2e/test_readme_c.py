@@ -14,6 +14,7 @@ import subprocess
 import numpy as np
 
 from tests import ROOT
+from tests.c_build import build_lock
 
 #: What the scratch folder links from the checkout (all make install and the C lines read).
 LINKED = ("Makefile", "pyproject.toml", "generated", "examples", "build")
@@ -44,14 +45,15 @@ def test_readme_c_lines_build_a_binary_that_runs(tmp_path, robot):
         if k not in ("LD_LIBRARY_PATH", "PKG_CONFIG_PATH", "MAKEFLAGS")
     }
     env["HOME"] = str(home)
-    proc = subprocess.run(
-        ["bash", "-euo", "pipefail", "-c", "\n".join(lines)],
-        cwd=work,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    with build_lock():  # the lines run make in the checkout's build/ (linked), shared with other test processes
+        proc = subprocess.run(
+            ["bash", "-euo", "pipefail", "-c", "\n".join(lines)],
+            cwd=work,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     assert proc.returncode == 0, f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
     assert (
         home / ".local" / "lib" / "libdeltactl_model.so"
