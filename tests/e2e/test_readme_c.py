@@ -45,7 +45,7 @@ def test_readme_c_lines_build_a_binary_that_runs(tmp_path, robot):
         if k not in ("LD_LIBRARY_PATH", "PKG_CONFIG_PATH", "MAKEFLAGS")
     }
     env["HOME"] = str(home)
-    with build_lock():  # the lines run make in the checkout's build/ (linked), shared with other test processes
+    with build_lock():  # the lines run make in the linked build/, shared by other test processes
         proc = subprocess.run(
             ["bash", "-euo", "pipefail", "-c", "\n".join(lines)],
             cwd=work,
