@@ -5,7 +5,10 @@ loop (:mod:`deltactl.simulation.lockstep`), each in its own lane with its own ro
 gains, torque limit and disturbance; Python is called once per chunk of a group, not per
 step.  Each lane's samples then take the path of :func:`~deltactl.simulation.runner.run_horizon`
 (divergence check, platform point, sink, metrics), so a result is the scalar engine's to
-within the vector math's rounding.  Only the continuous mode runs in lockstep.
+within the vector math's rounding.  Both modes run in lockstep: the sampled mode with today's
+sensing (encoder, noise, velocity filter, delay; :data:`LOCKSTEP_SENSING`).  A run whose options
+the lockstep loop does not implement (:func:`lockstep_covers`) runs on the scalar engine, and its
+``options["engine"]`` says so.
 """
 
 import dataclasses
@@ -15,9 +18,10 @@ import types
 import numpy as np
 
 from deltactl.control.controllers import make_controller
+from deltactl.control.sensing import Sensing
 from deltactl.errors import InvalidInput, InvalidType
 from deltactl.model.params import Params
-from deltactl.simulation.engines import applied
+from deltactl.simulation.engines import applied, make_engine
 from deltactl.simulation.horizon import Horizon
 from deltactl.simulation.lockstep import LANES, lockstep_loop
 from deltactl.simulation.metrics import MetricsAccumulator
@@ -32,7 +36,35 @@ from deltactl.simulation.runner import (
     _options,
 )
 
-__all__ = ["simulate_many", "run_many", "Run"]
+__all__ = ["simulate_many", "run_many", "Run", "lockstep_covers", "LOCKSTEP_SENSING"]
+
+#: The :class:`~deltactl.control.sensing.Sensing` fields the lockstep sampled loop implements; a
+#: sensing with any other field away from its default runs on the scalar engine.
+LOCKSTEP_SENSING = ("encoder_counts", "noise", "velocity_cutoff", "delay", "seed")
+
+
+def lockstep_covers(horizon, sensing=None):
+    """Whether the lockstep loop runs exactly what the scalar engine runs for these options.
+
+    Parameters
+    ----------
+    horizon : Horizon
+    sensing : Sensing, optional
+
+    Returns
+    -------
+    bool
+        False for an output sample split into pieces (longer than a chunk), and for a sensing
+        that is not a :class:`Sensing` or sets an option beyond :data:`LOCKSTEP_SENSING`.
+    """
+    if horizon.piece is not None:
+        return False
+    if sensing is None:
+        return True
+    if type(sensing) is not Sensing:
+        return False
+    return all(f.name in LOCKSTEP_SENSING or getattr(sensing, f.name) == f.default
+               for f in dataclasses.fields(sensing))
 
 
 @dataclasses.dataclass
@@ -46,12 +78,15 @@ class Run:
         As in :func:`~deltactl.simulation.runner.simulate`.
     controller : controller instance, optional
         The law with this run's gains (default the group's).
+    sensing : Sensing, optional
+        Sampled mode: this run's encoder, noise (its own seed), velocity filter and delay.
     """
 
     params: Params
     model_params: Params
     disturbance: object = True
     controller: object = None
+    sensing: object = None
 
 
 class _MetricsSink:
@@ -80,6 +115,7 @@ class _Lane:
     inputs: object
     X0: np.ndarray
     sink: object
+    engine: object = None
     live: bool = True
     kept: int = 0
     diverged_at: float = None
@@ -94,11 +130,21 @@ def _lane(horizon, ctrl, run, trajectories):
     ctrl = make_controller(run.controller) if run.controller is not None else ctrl
     _check_params(horizon, run.model_params, run.params)
     func, scale = horizon.disturbance_spec(run.disturbance)
-    inputs = _inputs(horizon, ctrl, run.params, run.model_params, None)
+    inputs = _inputs(horizon, ctrl, run.params, run.model_params, run.sensing)
     ctrl.check_stiffness(horizon.h, lambda: _min_mass_eig(horizon, run.params))
-    X0 = np.concatenate([horizon.reference_at_start()[0:6], ctrl.initial_state(run.model_params)])
+    ref0 = horizon.reference_at_start()
+    X0 = np.concatenate([ref0[0:6], ctrl.initial_state(run.model_params)])
     limit = run.params.torque_limit
-    return _Lane(ctrl, run, func, scale, inputs, X0, Collector(limit) if trajectories else _MetricsSink(limit))
+    sink = Collector(limit) if trajectories else _MetricsSink(limit)
+    if horizon.mode != "sampled":
+        return _Lane(ctrl, run, func, scale, inputs, X0, sink)
+    eng = make_engine(horizon.robot.library, ctrl.name, horizon, "compiled", inputs.sensing)
+    return _Lane(ctrl, run, func, scale, inputs, eng.initial(X0, ref0, inputs), sink, eng)
+
+
+def _structure(lane):
+    """What every lane of a sampled lockstep group must share: measured or not, and the delay."""
+    return (lane.engine.measured, lane.engine.delay) if lane.engine is not None else None
 
 
 def run_many(horizon, controller, runs, lanes=LANES, trajectories=False, vector_math=None):
@@ -107,7 +153,8 @@ def run_many(horizon, controller, runs, lanes=LANES, trajectories=False, vector_
     Parameters
     ----------
     horizon : Horizon
-        Continuous mode.
+        Either mode; the sampled mode with each run's own sensing (:class:`Run`), its lanes
+        grouped by whether they measure and by their delay.
     controller : str or controller instance
         The law; a :class:`Run` may carry its own instance (other gains, same law).
     runs : sequence of Run
@@ -123,16 +170,24 @@ def run_many(horizon, controller, runs, lanes=LANES, trajectories=False, vector_
     list of SimulationResult
         One per run, in order; a diverged run has ``complete`` False (nothing is raised).
     """
-    if horizon.mode != "continuous":
-        raise InvalidInput("lockstep runs cover the continuous mode only; run mode='sampled' with simulate()")
     ctrl = make_controller(controller)
+    for r in runs:
+        if isinstance(r, Run) and not lockstep_covers(horizon, r.sensing):
+            raise InvalidInput("a run's options are beyond the lockstep loop (lockstep_covers "
+                               "is False); run it with run_horizon or simulate_many")
     group = [_lane(horizon, ctrl, r, trajectories) for r in runs]
     if any(g.ctrl.name != ctrl.name for g in group):
         raise InvalidInput(f"every run of a lockstep group must use the {ctrl.name} law")
-    loop = lockstep_loop(horizon.robot.library, ctrl.name, lanes, vector_math)
-    out = []
-    for start in range(0, len(group), loop.lanes):
-        out += _run_group(horizon, loop, group[start:start + loop.lanes])
+    loop = lockstep_loop(horizon.robot.library, ctrl.name, lanes, vector_math, horizon.mode)
+    kinds = {}
+    for i, g in enumerate(group):
+        kinds.setdefault(_structure(g), []).append(i)
+    out = [None] * len(group)
+    for idx in kinds.values():
+        for start in range(0, len(idx), loop.lanes):
+            part = idx[start:start + loop.lanes]
+            for i, res in zip(part, _run_group(horizon, loop, [group[i] for i in part])):
+                out[i] = res
     return out
 
 
@@ -141,25 +196,51 @@ def _run_group(horizon, loop, group):
     B, n, k, h = loop.lanes, len(group), horizon.k_out, horizon.h
     per_lane = [loop.lanes_of([getattr(g.inputs, a) for g in group]) for a in ("p", "p_hat", "gains")]
     limit = loop.lanes_of([[g.inputs.limit] for g in group])[0].copy()
-    X = loop.lanes_of([g.X0 for g in group])
+    X = loop.lanes_of([g.X0 for g in group])  # the loop state: X, and in sampled mode the sensing's
     diverged = np.full(B, -1, dtype=np.int64)
     diverged[n:] = 0  # padding lanes: frozen from the start
     check = _Divergence(horizon.robot.library, horizon.robot.params.as_vector())  # fk: geometry only
+    sampled = _SampledGroup(horizon, loop, group) if horizon.mode == "sampled" else None
     wall = 0.0
     for chunk in horizon.chunks():
         if not any(g.live for g in group):
             break
         d = [horizon.disturbance_at(chunk, g.func, g.scale).T for g in group]
         d = np.ascontiguousarray(np.stack(d + [d[0]] * (B - n), -1))
-        X_first = X.copy()
+        X_first = X[:loop.nx].copy()
         t0 = time.perf_counter()
-        Xs, us = loop.run(chunk.samples, k, chunk.ref, d, *per_lane, h, limit, X, diverged)
+        if sampled is None:
+            Xs, us = loop.run(chunk.samples, k, chunk.ref, d, *per_lane, h, limit, X, diverged)
+        else:
+            Xs, us = sampled.run(chunk, d, per_lane, limit, X, diverged)
         wall += time.perf_counter() - t0
         _record_chunk(horizon, check, chunk, group, X_first, Xs, us)
         for lane, g in enumerate(group):
             if not g.live:
                 diverged[lane] = max(diverged[lane], 0)
     return [_finish(horizon, check, loop, g, X[:, lane], wall / n) for lane, g in enumerate(group)]
+
+
+class _SampledGroup:
+    """A sampled lockstep group's inputs per chunk: the periods' references, noise and sensing."""
+
+    def __init__(self, horizon, loop, group):
+        self.horizon, self.loop, self.group = horizon, loop, group
+        eng = group[0].engine
+        self.measured, self.delay, self.n_sub = eng.measured, eng.delay, horizon.n_sub
+        self.sense = loop.lanes_of([[g.inputs.resolution, g.inputs.pole] for g in group])
+
+    def run(self, chunk, d, per_lane, limit, S, diverged):
+        """The chunk's periods on every lane (:meth:`LockstepLoop.run_sampled`)."""
+        hz, loop, B = self.horizon, self.loop, self.loop.lanes
+        ref = chunk.ref[:, 0:-1:2 * self.n_sub // chunk.stride]
+        if self.measured:
+            noise = [g.engine.noise(chunk).T for g in self.group]
+            noise = np.ascontiguousarray(np.stack(noise + [noise[0]] * (B - len(noise)), -1))
+        else:
+            noise = np.zeros((1, 3, B))
+        return loop.run_sampled(chunk.samples, chunk.k, self.n_sub, self.delay, self.measured, ref,
+                                d, noise, self.sense, *per_lane, hz.h, limit, S, diverged)
 
 
 def _record_chunk(horizon, check, chunk, group, X_first, Xs, us):
@@ -209,12 +290,14 @@ def _finish(horizon, check, loop, g, X, wall):
     if not g.live:
         g.message += f"; the {g.kept} samples before it are kept"
     res = g.sink.finish(wall, g.live, g.diverged_at, g.message,
-                        _options(horizon, g.ctrl, g.scale, "lockstep", g.run.params, g.run.model_params, None))
+                        _options(horizon, g.ctrl, g.scale, "lockstep", g.run.params,
+                                 g.run.model_params, g.inputs.sensing))
     res.final_state = np.array(X[:loop.nx], float) if g.live else None
     return res
 
 
-_PER_RUN = ("controller", "duration", "mismatch", "disturbance", "gains", "params", "model_params")
+_PER_RUN = ("controller", "duration", "mismatch", "disturbance", "gains", "params", "model_params",
+            "sensing")
 
 
 def _per_run(values):
@@ -233,23 +316,30 @@ def _per_run(values):
 def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *, gains=None, params=None,
                   model_params=None, trajectory=None, h=1e-4, mode="continuous", control_rate=1000.0,
                   output_rate=1000.0, engine="lockstep", robot=None, sensing=None, lanes=LANES,
-                  trajectories=False):
+                  trajectories=False, **options):
     """Simulate many runs of :func:`~deltactl.simulation.runner.simulate`, in lockstep batches.
 
-    ``controller``, ``duration``, ``mismatch``, ``disturbance``, ``gains``, ``params`` and
-    ``model_params`` each take one value for every run or a list with one per run (lists of
-    equal length); the other keywords are :func:`simulate`'s, shared.  Runs of one controller
-    and duration run ``lanes`` at a time on the compiled lockstep loop; other groups follow.
+    ``controller``, ``duration``, ``mismatch``, ``disturbance``, ``gains``, ``params``,
+    ``model_params`` and ``sensing`` each take one value for every run or a list with one per
+    run (lists of equal length); the other keywords are :func:`simulate`'s, shared.  Runs of one
+    controller and duration run ``lanes`` at a time on the compiled lockstep loop, in either
+    mode; other groups follow.  A run the lockstep loop does not cover (:func:`lockstep_covers`:
+    a sensing option beyond today's, an output sample longer than a chunk) or given ``options``
+    runs on the scalar engine instead, never refused and never changed: its
+    ``options["engine"]`` is then ``"compiled"``.
 
     Parameters
     ----------
     engine : {"lockstep", "compiled", "python"}
-        The lockstep loop (continuous mode), or :func:`simulate`'s engines run by run.
+        The lockstep loop, or :func:`simulate`'s engines run by run.
     lanes : int
         Runs advanced together by the lockstep loop (a compile-time width, 8 by default).
     trajectories : bool
         Keep every output sample in the results (otherwise their arrays are empty and only
         ``metrics``, ``complete``, ``diverged_at`` and ``final_state`` are filled).
+    **options
+        Further options of :func:`~deltactl.simulation.runner.run_horizon`, shared: such runs
+        take the scalar engine (the lockstep loop implements none of them).
 
     Returns
     -------
@@ -263,11 +353,8 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
 
     if engine not in ("lockstep", "compiled", "python"):
         raise InvalidInput(f"engine={engine!r}: give 'lockstep', 'compiled' or 'python'")
-    if engine == "lockstep" and (mode != "continuous" or sensing is not None):
-        raise InvalidInput("the lockstep engine runs the continuous mode with ideal sensing; for mode='sampled' "
-                           "or sensing give engine='compiled'")
     runs = _per_run({k: v for k, v in zip(_PER_RUN, (controller, duration, mismatch, disturbance, gains, params,
-                                                      model_params))})
+                                                      model_params, sensing))})
     for r in runs:
         r["params"] = (robot.params if robot is not None else Params.paper()) if r["params"] is None else r["params"]
         if not isinstance(r["params"], Params):
@@ -275,23 +362,27 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
         r["model_params"] = r["params"].scaled(r["mismatch"]) if r["model_params"] is None else r["model_params"]
         r["controller"] = make_controller(r["controller"], r["gains"])
     robot = Delta(runs[0]["params"]) if robot is None else robot
-    groups = {}
+    horizons, groups = {}, {}
     for i, r in enumerate(runs):
-        groups.setdefault((r["controller"].name, float(r["duration"])), []).append(i)
-    results = [None] * len(runs)
-    horizons = {}
-    for (_, dur), idx in groups.items():
+        dur = float(r["duration"])
         if dur not in horizons:
             horizons[dur] = Horizon(robot, duration=dur, trajectory=trajectory, h=h, mode=mode,
                                     control_rate=control_rate, output_rate=output_rate)
+        lockstep = (engine == "lockstep" and not options
+                    and lockstep_covers(horizons[dur], r["sensing"]))
+        groups.setdefault((r["controller"].name, dur, lockstep), []).append(i)
+    results = [None] * len(runs)
+    for (_, dur, lockstep), idx in groups.items():
         hz = horizons[dur]
-        if engine == "lockstep":
-            batch = [Run(runs[i]["params"], runs[i]["model_params"], runs[i]["disturbance"], runs[i]["controller"])
-                     for i in idx]
+        if lockstep:
+            batch = [Run(*(runs[i][k] for k in ("params", "model_params", "disturbance",
+                                                 "controller", "sensing"))) for i in idx]
             outs = run_many(hz, runs[idx[0]]["controller"], batch, lanes, trajectories)
         else:
-            outs = [run_horizon(hz, runs[i]["controller"], runs[i]["model_params"], runs[i]["disturbance"],
-                                params=runs[i]["params"], engine=engine, sensing=sensing) for i in idx]
+            scalar = "compiled" if engine == "lockstep" else engine
+            outs = [run_horizon(hz, runs[i]["controller"], runs[i]["model_params"],
+                                runs[i]["disturbance"], params=runs[i]["params"], engine=scalar,
+                                sensing=runs[i]["sensing"], **options) for i in idx]
         for i, res in zip(idx, outs):
             res.options["mismatch"] = runs[i]["mismatch"]
             results[i] = res

@@ -1,10 +1,12 @@
 """The lockstep closed loops (``generated/deltactl_lockstep.c``): built into the cache, loaded, checked.
 
 The generated file holds, per controller, the continuous-mode RK4 step on ``B`` lanes and the
-time loop over a chunk (``derive/lockstep.py`` writes it from the scalar C's own SX).  Each
-controller is compiled on its first use, alone (``-DDELTACTL_ONLY``), for ``B`` lanes, into the
-same cache as the scalar library under a name holding the file's digest, the lanes and the
-flags; its outputs at the manifest's check inputs are compared with the scalar step's on load.
+time loop over a chunk, and the sampled mode's law, plant step and loop over a chunk's control
+periods (``derive/lockstep.py`` writes them from the scalar C's own SX).  Each controller and
+mode is compiled on its first use, alone (``-DDELTACTL_ONLY``, ``-DDELTACTL_MODE``), for ``B``
+lanes, into the same cache as the scalar library under a name holding the file's digest, the
+lanes and the flags; its functions' outputs at the manifest's check inputs are compared with
+the scalar functions' on load.
 """
 
 import ctypes
@@ -31,7 +33,7 @@ from deltactl.model.build import (
 )
 from deltactl.model.library import _locate
 
-__all__ = ["LANES", "EXACT_LAWS", "LockstepLoop", "lockstep_loop", "lockstep_flags"]
+__all__ = ["LANES", "EXACT_LAWS", "MODES", "LockstepLoop", "lockstep_loop", "lockstep_flags"]
 
 #: Lanes of a lockstep build unless asked otherwise (runs advanced together).
 LANES = 8
@@ -39,6 +41,8 @@ LANES = 8
 #: a last-bit difference of libmvec's sin or cos grows to 1e-4 relative in theta within 0.2 s,
 #: so they run the scalar libm in every lane (bitwise the scalar C) unless asked otherwise.
 EXACT_LAWS = ("smc", "nnsmc")
+#: The modes a lockstep build holds, and their ``DELTACTL_MODE`` bit.
+MODES = {"continuous": 1, "sampled": 2}
 _BASE_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-Wall", "-Wextra", "-Werror", "-Wno-psabi",
                "-ffp-contract=off", "-fno-math-errno")
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
@@ -70,11 +74,16 @@ def lockstep_flags(lanes, vector_math=None):
     return flags
 
 
-def _build(c_file, index, lanes, flags):
-    """Compile controller ``index`` of ``c_file`` for ``lanes`` lanes into the cache; its path."""
+def _build(c_file, index, lanes, flags, mode="continuous"):
+    """Compile controller ``index``'s ``mode`` loop of ``c_file`` for ``lanes`` lanes; its path.
+
+    The library goes into the cache, under a name holding the file's digest and the flags.
+    """
     out_dir, origin = cache_dir()
+    flags = [*flags, f"-DDELTACTL_MODE={MODES[mode]}"]
     key = hashlib.sha256(" ".join([*flags, str(index), str(lanes)]).encode()).hexdigest()[:8]
-    lib = Path(out_dir) / f"lib{c_file.stem}-{sha256(c_file)[:16]}-{CONTROLLER_NAMES[index]}-B{lanes}-{key}.so"
+    name = CONTROLLER_NAMES[index] + ("" if mode == "continuous" else f"-{mode}")
+    lib = Path(out_dir) / f"lib{c_file.stem}-{sha256(c_file)[:16]}-{name}-B{lanes}-{key}.so"
     if lib.exists() and verified(lib):
         return lib
     cc = compiler()
@@ -84,8 +93,9 @@ def _build(c_file, index, lanes, flags):
         os.close(fd)
     except OSError as exc:
         raise cache_error(out_dir, origin, exc) from None
-    print(f"deltactl: compiling the lockstep {CONTROLLER_NAMES[index]} loop for {lanes} lanes "
-          f"(once, about 15 s) into {out_dir}", file=sys.stderr, flush=True)
+    about = 15 if mode == "continuous" else 5
+    print(f"deltactl: compiling the lockstep {CONTROLLER_NAMES[index]} {mode} loop for {lanes} "
+          f"lanes (once, about {about} s) into {out_dir}", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     try:
         cmd = [cc, *flags, f"-DDELTACTL_ONLY={index}", f"-DDELTACTL_LANES={lanes}", str(c_file), "-o", tmp]
@@ -103,12 +113,16 @@ def _build(c_file, index, lanes, flags):
     return lib
 
 
-def _entry(manifest, controller):
-    """The manifest's lockstep section and this controller's record, or a one-line error."""
+def _entries(manifest, controller, mode):
+    """The manifest's lockstep section and this loop's functions' records, or a one-line error."""
     section = manifest.get("lockstep")
-    if not section or f"lockstep_step_{controller}" not in section.get("functions", {}):
-        raise GeneratedCodeError(f"generated/ has no lockstep code for {controller}; run `make derive`")
-    return section, section["functions"][f"lockstep_step_{controller}"]
+    names = ([f"step_{controller}"] if mode == "continuous"
+             else [f"control_{controller}", "plant_step"])
+    functions = (section or {}).get("functions", {})
+    if any(f"lockstep_{n}" not in functions for n in names):
+        raise GeneratedCodeError(f"generated/ has no lockstep code for {controller} in {mode} "
+                                 "mode; run `make derive`")
+    return section, {n: functions[f"lockstep_{n}"] for n in names}
 
 
 class LockstepLoop:
@@ -124,26 +138,34 @@ class LockstepLoop:
         Runs advanced together (a multiple of 4 uses the vector math).
     vector_math : int, optional
         ``DELTACTL_VMATH`` mask (0: scalar libm in every lane, bitwise the scalar C).
+    mode : {"continuous", "sampled"}
+        The loop: the law inside the ODE (:meth:`run`), or held over control periods
+        (:meth:`run_sampled`).
     """
 
-    def __init__(self, manifest, controller, lanes=LANES, vector_math=None):
+    def __init__(self, manifest, controller, lanes=LANES, vector_math=None, mode="continuous"):
         if controller not in CONTROLLER_NAMES:
             raise InvalidInput(f"no lockstep loop for controller {controller!r}")
+        if mode not in MODES:
+            raise InvalidInput(f"no lockstep loop for mode {mode!r}; give one of "
+                               f"{', '.join(MODES)}")
         gen, _ = _locate()
-        section, self.entry = _entry(manifest, controller)
+        section, self.entries = _entries(manifest, controller, mode)
+        self.mode, self._manifest = mode, manifest
         c_file = gen / section["file"]
         if not c_file.is_file() or sha256(c_file) != section["sha256"]:
             raise GeneratedCodeError(f"{c_file} is missing or does not match the manifest; run `make derive`")
         self.controller, self.lanes, self.nx = controller, int(lanes), state_size(controller)
         self.flags = lockstep_flags(self.lanes, vector_math)
-        self.path = _build(c_file, CONTROLLER_NAMES.index(controller), self.lanes, self.flags)
+        self.path = _build(c_file, CONTROLLER_NAMES.index(controller), self.lanes, self.flags, mode)
         self._lib = ctypes.CDLL(str(self.path))
         if self._lib.lockstep_lanes() != self.lanes:
             raise GeneratedCodeError(f"{self.path} was not built for {self.lanes} lanes; delete it and rerun")
         self.vector_math = int(self._lib.lockstep_vector_math())
-        self._run = getattr(self._lib, f"lockstep_run_{controller}")
+        kind = "run" if mode == "continuous" else "sampled"
+        self._run = getattr(self._lib, f"lockstep_{kind}_{controller}")
         self._run.restype = ctypes.c_int
-        self._step = getattr(self._lib, f"lockstep_step_{controller}")
+        self._funcs = {n: getattr(self._lib, f"lockstep_{n}") for n in self.entries}
         self.verify()
 
     def lanes_of(self, columns):
@@ -151,25 +173,52 @@ class LockstepLoop:
         cols = list(columns) + [columns[0]] * (self.lanes - len(columns))
         return np.ascontiguousarray(np.stack([np.asarray(c, float) for c in cols], -1))
 
+    def call(self, name, *args):
+        """Lockstep function ``name`` (``step_*``, ``control_*``, ``plant_step``) on every lane.
+
+        ``args`` are its inputs in the scalar function's order: the shared ones (``ref``, ``h``)
+        as the scalar function takes them, every other one per lane, ``(n, B)``.  Returns its
+        outputs, each ``(n, B)``.
+        """
+        entry = self.entries[name]
+        ins = entry["check"]["inputs"]
+        shared = entry["shared_inputs"]
+        names = [i["name"] for i in self._manifest_io(name, "inputs")]
+        c_args, keep = [], []
+        for n, a, v in zip(names, args, ins):
+            if n in shared and np.size(v) == 1:
+                c_args.append(ctypes.c_double(float(np.asarray(a).ravel()[0])))
+                continue
+            a = np.ascontiguousarray(a, float)
+            keep.append(a)
+            c_args.append(a.ctypes.data_as(_DOUBLE_P))
+        outs = [np.empty((max(1, int(np.prod(o["shape"]))), self.lanes))
+                for o in self._manifest_io(name, "outputs")]
+        self._funcs[name](*c_args, *[o.ctypes.data_as(_DOUBLE_P) for o in outs])
+        return outs
+
+    def _manifest_io(self, name, which):
+        return self._manifest["functions"][name][which]
+
     def step(self, X, ref, d, p, p_hat, gains, h, u_limit):
         """One RK4 step on every lane: per-lane arrays ``(n, B)``, shared ``ref`` (27,) and ``h``."""
-        Xn, u = np.empty((self.nx, self.lanes)), np.empty((3, self.lanes))
-        ins = [np.ascontiguousarray(a, float) for a in (X, ref, d, p, p_hat, gains)]
-        lim = np.ascontiguousarray(u_limit, float)
-        self._step(*[a.ctypes.data_as(_DOUBLE_P) for a in ins], ctypes.c_double(h),
-                   lim.ctypes.data_as(_DOUBLE_P), Xn.ctypes.data_as(_DOUBLE_P), u.ctypes.data_as(_DOUBLE_P))
-        return Xn, u
+        return self.call(f"step_{self.controller}", X, ref, d, p, p_hat, gains, h, u_limit)
 
     def verify(self, rtol=1e-12):
-        """Every lane's step at the manifest's check inputs against the scalar step's outputs there."""
-        ins = [np.asarray(v, float) for v in self.entry["check"]["inputs"]]
-        want = [np.asarray(v, float) for v in self.entry["check"]["outputs"]]
-        lanes = [self.lanes_of([v]) for v in ins]
-        got = self.step(lanes[0], ins[1], lanes[2], lanes[3], lanes[4], lanes[5], float(ins[6][0]), lanes[7][0])
-        for g, w in zip(got, want):
-            if not np.allclose(g, w[:, None], rtol=rtol, atol=rtol * (1 + np.max(np.abs(w)))):
-                raise GeneratedCodeError(f"the lockstep {self.controller} loop ({self.path}) disagrees with "
-                                         "the scalar step's check values; delete it and rerun")
+        """Each lane of the loop's functions at the manifest's check inputs against the scalar."""
+        for name, entry in self.entries.items():
+            ins = [np.asarray(v, float) for v in entry["check"]["inputs"]]
+            want = [np.asarray(v, float) for v in entry["check"]["outputs"]]
+            shared = entry["shared_inputs"]
+            names = [i["name"] for i in self._manifest_io(name, "inputs")]
+            args = [v if n in shared else self.lanes_of([v]) for n, v in zip(names, ins)]
+            got = self.call(name, *args)
+            for g, w in zip(got, want):
+                atol = rtol * (1 + np.max(np.abs(w))) if w.size else 0.0
+                if w.size and not np.allclose(g, w[:, None], rtol=rtol, atol=atol):
+                    raise GeneratedCodeError(
+                        f"the lockstep {self.controller} {self.mode} loop ({self.path}) disagrees "
+                        f"with {name}'s check values; delete it and rerun")
 
     def run(self, samples, k_out, ref, d, p, p_hat, gains, h, u_limit, X, diverged):
         """``samples * k_out`` steps on every lane; ``X`` and ``diverged`` are updated in place.
@@ -201,17 +250,68 @@ class LockstepLoop:
         return Xs, us
 
 
+    def run_sampled(self, samples, k_out, n_sub, delay, measured, ref, d, noise, sense, p, p_hat,
+                    gains, h, u_limit, S, diverged):
+        """``samples * k_out`` plant steps of the sampled loop on every lane, in place.
+
+        ``S`` and ``diverged`` are updated.
+
+        Parameters
+        ----------
+        samples, k_out : int
+            Output samples, and plant RK4 steps per sample.
+        n_sub, delay : int
+            Plant steps per control period, and control periods of delay.
+        measured : bool
+            The law sees measured angles and filtered rates (``noise`` and ``sense`` are read).
+        ref : (9, periods) shared
+            The reference at each control period's start.
+        d : (2 steps + 1, 3, B) C-contiguous
+        noise : (periods, 3, B) C-contiguous, rad
+        sense : (2, B)
+            Encoder resolution (rad, 0 for exact angles) and velocity filter pole per lane.
+        p, p_hat, gains, u_limit : per-lane ``(n, B)`` C-contiguous arrays
+        S : (ns, B) C-contiguous
+            The loop state (:class:`deltactl.simulation.engines._Sampled`'s layout).
+        diverged : (B,) int64, ``< 0`` for a live lane
+
+        Returns
+        -------
+        Xs : (samples, nx, B)
+            The closed-loop state at each output sample's end (NaN for a frozen lane).
+        us : (samples, 3, B)
+            The torque requested of the drives at each sample's start.
+        """
+        Xs, us = np.empty((samples, self.nx, self.lanes)), np.empty((samples, 3, self.lanes))
+        ref = np.asfortranarray(ref)
+        arrays = (ref, d, noise, sense, p, p_hat, gains)
+        for a in (*arrays[1:], u_limit, S, diverged):
+            if not a.flags.c_contiguous:
+                raise ValueError("lockstep arrays must be C-contiguous")
+        counts = [ctypes.c_long(v) for v in (samples, k_out, n_sub, delay)]
+        live = self._run(*counts, ctypes.c_int(int(bool(measured))),
+                         *[a.ctypes.data_as(_DOUBLE_P) for a in arrays], ctypes.c_double(h),
+                         *[a.ctypes.data_as(_DOUBLE_P) for a in (u_limit, S, Xs, us)],
+                         diverged.ctypes.data_as(ctypes.POINTER(ctypes.c_long)))
+        if live < 0:
+            raise MemoryError("the lockstep sampled loop could not allocate its loop state")
+        return Xs, us
+
+
 _LOOPS = {}
 
 
-def lockstep_loop(library, controller, lanes=LANES, vector_math=None):
-    """The process-wide :class:`LockstepLoop` of ``controller`` for ``library``'s generated code.
+def lockstep_loop(library, controller, lanes=LANES, vector_math=None, mode="continuous"):
+    """The process-wide :class:`LockstepLoop` of ``controller`` in ``mode`` for ``library``'s code.
 
-    ``vector_math`` None is libmvec for every law but :data:`EXACT_LAWS` (scalar libm there).
+    ``vector_math`` None is libmvec for every law but :data:`EXACT_LAWS` in continuous mode, and
+    the scalar libm in every lane otherwise: in sampled mode the encoder's rounding turns a last-bit
+    difference into a whole count, and PD's lanes with libmvec drift to 1.6e-10 relative in theta
+    over 2 s even without an encoder, so every law's lanes there are bitwise the scalar engine's.
     """
-    if vector_math is None and controller in EXACT_LAWS:
+    if vector_math is None and (controller in EXACT_LAWS or mode != "continuous"):
         vector_math = 0
-    key = (library.c_sha256, controller, int(lanes), vector_math)
+    key = (library.c_sha256, controller, int(lanes), vector_math, mode)
     if key not in _LOOPS:
-        _LOOPS[key] = LockstepLoop(library.manifest, controller, int(lanes), vector_math)
+        _LOOPS[key] = LockstepLoop(library.manifest, controller, int(lanes), vector_math, mode)
     return _LOOPS[key]

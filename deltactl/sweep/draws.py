@@ -17,6 +17,7 @@ from deltactl.contract import METRIC_KEYS, MISMATCH_SCALED
 from deltactl.control.controllers import make_controller
 from deltactl.errors import GeneratedCodeError
 from deltactl.model.params import Params
+from deltactl.simulation.batch import lockstep_covers
 from deltactl.simulation.runner import run_horizon
 
 __all__ = ["DRAW_COLUMNS", "REAL_RANGES", "draw_sample", "sample_params", "sample_sensing", "run_batch", "batches",
@@ -193,13 +194,14 @@ def run_batch(config, indices):
         d = draw_sample(config["seed"], i, config["mass_mismatch"], config["disturbance_scale"], config["payload"],
                         *(config.get(k, (0.0, 0.0)) for k in REAL_RANGES))
         samples.append((i, d, *sample_params(robot.params, d, fixed), sample_sensing(config["seed"], i, d)))
-    lockstep = (plan.mode == "continuous" and config.get("engine", "lockstep") == "lockstep"
-                and all(s[4] is None for s in samples))
-    results = {ctrl.name: _lockstep(plan, ctrl, samples) if lockstep else None for ctrl in ctrls}
+    lockstep = [config.get("engine", "lockstep") == "lockstep" and lockstep_covers(plan, s[4])
+                for s in samples]
+    fast = [s for s, ok in zip(samples, lockstep) if ok]
+    results = {ctrl.name: iter(_lockstep(plan, ctrl, fast)) if fast else None for ctrl in ctrls}
     rows = []
     for j, (i, d, model, plant, sensing) in enumerate(samples):
         for ctrl in ctrls:
-            res = results[ctrl.name][j] if lockstep else run_horizon(
+            res = next(results[ctrl.name]) if lockstep[j] else run_horizon(
                 plan, ctrl, model, disturbance=d["disturbance_scale"], params=plant, sensing=sensing)
             metrics = [float(res.metrics.get(k, math.nan)) for k in METRIC_KEYS]
             rows.append((int(i), ctrl.name, *(d[c] for c in DRAW_COLUMNS), *metrics,
@@ -208,10 +210,11 @@ def run_batch(config, indices):
 
 
 def _lockstep(plan, ctrl, samples):
-    """The samples' runs of ``ctrl`` in lockstep batches (the continuous mode has no sensing)."""
+    """The samples' runs of ``ctrl`` in lockstep batches, each lane with its sample's sensing."""
     from deltactl.simulation.batch import Run, run_many
 
-    return run_many(plan, ctrl, [Run(plant, model, d["disturbance_scale"]) for _, d, model, plant, _ in samples])
+    return run_many(plan, ctrl, [Run(plant, model, d["disturbance_scale"], sensing=sensing)
+                                 for _, d, model, plant, sensing in samples])
 
 
 def batches(samples, done, size):

@@ -238,9 +238,9 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
 
 def _build_lockstep(config):
     """Compile the lockstep loops the batches will use here, once, before any worker needs them."""
-    if config.get("mode", "continuous") == "continuous":
+    if config.get("engine", "lockstep") == "lockstep":
         from deltactl.model.library import load_library
         from deltactl.simulation.lockstep import lockstep_loop
 
         for name in config["controllers"]:
-            lockstep_loop(load_library(), name)
+            lockstep_loop(load_library(), name, mode=config.get("mode", "continuous"))

@@ -9,13 +9,16 @@ multiple of the lanes and hold a lane that diverges mid-run (a disturbance that 
 robot out of its workspace), which must stop at the scalar run's time while the others go on.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from deltactl import Delta, Params
 from deltactl.contract import CONTROLLER_NAMES
+from deltactl.control.sensing import Sensing
 from deltactl.errors import InvalidInput
-from deltactl.simulation.batch import Run, run_many, simulate_many
+from deltactl.simulation.batch import Run, lockstep_covers, run_many, simulate_many
 from deltactl.simulation.horizon import Horizon
 from deltactl.simulation.lockstep import EXACT_LAWS
 from deltactl.simulation.runner import run_horizon
@@ -30,6 +33,13 @@ def _fling(t):
     t = np.asarray(t, float)
     base = np.column_stack([np.sin(20 * t), np.cos(20 * t), np.sin(20 * t)])
     return np.where(t[:, None] > 0.02, 1e6, base)
+
+
+def _late_fling(t):
+    """The paper's disturbance, then 1e6 N m from t = 1 s."""
+    t = np.asarray(t, float)
+    paper = np.column_stack([np.sin(20 * t), np.cos(20 * t), np.sin(20 * t)])
+    return np.where(t[:, None] > 1.0, 1e6, paper)
 
 
 def _runs(n, fling_at=None):
@@ -107,11 +117,102 @@ def test_simulate_many_groups_and_orders_runs():
     assert [r.options["mismatch"] for r in res] == [1.3, 1.2, 1.1]
 
 
-def test_simulate_many_refuses_what_it_does_not_cover():
+def test_simulate_many_refuses_lists_of_different_lengths():
     with pytest.raises(InvalidInput, match="the per-run lists differ in length"):
         simulate_many("ctc", duration=0.01, mismatch=[1.0, 1.1], disturbance=[1.0])
-    with pytest.raises(InvalidInput, match="continuous mode"):
-        simulate_many("ctc", duration=0.01, mode="sampled")
+
+
+# -- the sampled mode ------------------------------------------------------------------------------
+
+def _sensed(n, fling_at=None, delay=2):
+    """``n`` sampled-mode runs of ``_runs``'s robots, each with its own encoder, noise and seed."""
+    runs = _runs(n, fling_at)
+    for i, r in enumerate(runs):
+        r.sensing = Sensing(encoder_counts=2048 * (1 + i % 2), noise=2e-5 * (i % 3), seed=i,
+                            delay=delay)
+    return runs
+
+
+def _assert_bitwise(lane, scalar):
+    """A sampled lane against the scalar sampled engine's run: every sample and metric identical."""
+    assert lane.complete == scalar.complete and lane.diverged_at == scalar.diverged_at
+    for name in ("t", "theta", "dtheta", "x", "u", "u_cmd"):
+        assert np.array_equal(getattr(lane, name), getattr(scalar, name)), name
+    assert {k: v for k, v in lane.metrics.items() if k != "wall_time_s"} == pytest.approx(
+        {k: v for k, v in scalar.metrics.items() if k != "wall_time_s"}, rel=0, abs=0, nan_ok=True)
+    if scalar.complete:
+        assert np.array_equal(lane.final_state, scalar.final_state)
+
+
+@pytest.mark.parametrize("controller", CONTROLLER_NAMES)
+def test_sampled_lanes_are_the_scalar_runs_bitwise(controller):
+    """Sampled at 1 kHz with encoders, noise and a delay of 2 periods: 8 + 3 lanes, one flung out.
+
+    Every law's sampled lanes use the scalar libm (the encoder's rounding would turn a last-bit
+    difference into a count), so each lane is the scalar sampled engine's run bit for bit.
+    """
+    hz = Horizon(Delta(P), duration=0.05, mode="sampled", control_rate=1000.0)
+    runs = _sensed(11, fling_at=3)
+    lanes = run_many(hz, controller, runs, trajectories=True)
+    for r, lane in zip(runs, lanes):
+        scalar = run_horizon(hz, controller, r.model_params, r.disturbance, params=r.params,
+                             sensing=r.sensing)
+        _assert_bitwise(lane, scalar)
+    assert not lanes[3].complete and 0.02 < lanes[3].diverged_at < 0.05
+    assert all(res.complete for i, res in enumerate(lanes) if i != 3)
+    assert lanes[0].options["engine"] == "lockstep" and lanes[0].options["sensing"]["delay"] == 2
+
+
+@pytest.mark.parametrize("controller", CONTROLLER_NAMES)
+def test_sampled_paper_length_runs_are_bitwise(controller):
+    """2 s sampled, 5 lanes (not a multiple of B) with encoders and noise, one diverging at 1 s."""
+    hz = Horizon(Delta(P), duration=2.0, mode="sampled", control_rate=1000.0, output_rate=500.0)
+    runs = _sensed(5, delay=1)
+    runs[2] = Run(P, P.scaled(1.1), _late_fling, sensing=runs[2].sensing)
+    lanes = run_many(hz, controller, runs, trajectories=True)
+    for r, lane in zip(runs, lanes):
+        scalar = run_horizon(hz, controller, r.model_params, r.disturbance, params=r.params,
+                             sensing=r.sensing)
+        _assert_bitwise(lane, scalar)
+    assert not lanes[2].complete and 1.0 < lanes[2].diverged_at < 1.1
+    assert sum(res.complete for res in lanes) == 4
+
+
+def test_sampled_output_between_control_instants():
+    """Output samples between period ends (each plant step's state sampled), ideal and measured."""
+    hz = Horizon(Delta(P), duration=0.03, mode="sampled", control_rate=400.0, output_rate=2000.0)
+    runs = _runs(3)
+    runs[1].sensing = Sensing(noise=1e-5, seed=4)
+    lanes = run_many(hz, "nnsmc", runs, trajectories=True)
+    for r, lane in zip(runs, lanes):
+        scalar = run_horizon(hz, "nnsmc", r.model_params, r.disturbance, params=r.params,
+                             sensing=r.sensing)
+        _assert_bitwise(lane, scalar)
+
+
+@dataclasses.dataclass(frozen=True)
+class _FutureSensing(Sensing):
+    """A sensing with an option the lockstep loop does not implement (a stand-in for a new one)."""
+
+    feedforward: float = 0.0
+
+
+def test_runs_beyond_the_lockstep_go_to_the_scalar_engine():
+    """simulate_many never refuses or changes a run beyond the lockstep: the scalar runs it."""
+    sensing = Sensing(encoder_counts=4096, delay=1)
+    fast, = simulate_many("smc", duration=0.02, mode="sampled", sensing=sensing, trajectories=True)
+    assert fast.options["engine"] == "lockstep"
+    new = _FutureSensing(encoder_counts=4096, delay=1, feedforward=1.0)
+    hz = Horizon(Delta(P), duration=0.02, mode="sampled")
+    assert lockstep_covers(hz, sensing) and not lockstep_covers(hz, new)
+    routed = simulate_many("smc", duration=[0.02, 0.02], mode="sampled", sensing=[sensing, new])
+    assert [r.options["engine"] for r in routed] == ["lockstep", "compiled"]
+    assert routed[1].options["sensing"]["feedforward"] == 1.0
+    X0 = hz.reference_at_start()[0:6]
+    cont, = simulate_many("ctc", duration=0.02, initial=X0)  # an option of run_horizon alone
+    assert cont.options["engine"] == "compiled"
+    with pytest.raises(InvalidInput, match="beyond the lockstep"):
+        run_many(hz, "smc", [Run(P, P.scaled(1.3), sensing=new)])
 
 
 def test_sweep_rows_are_the_scalar_engines():
@@ -131,3 +232,21 @@ def test_sweep_rows_are_the_scalar_engines():
         for j in range(first, len(a) - 2):
             if j != wall:
                 assert a[j] == pytest.approx(b[j], rel=1e-9 if a[1] == "ctc" else 1e-14), (a[:2], j)
+
+
+def test_sampled_sweep_rows_are_the_scalar_engines():
+    """A sampled sweep batch with angle noise (a seed per sample) in lockstep: the scalar's rows."""
+    from deltactl.contract import METRIC_KEYS
+    from deltactl.sweep import draws
+
+    cfg = dict(controllers=["ctc", "nnsmc"], mass_mismatch=(0.7, 1.3), disturbance_scale=(0.0, 2.0),
+               payload=(0.0, 0.5), seed=3, duration=0.05, h=1e-4, mode="sampled",
+               control_rate=1000.0, noise=(0.0, 1e-4))
+    idx = list(range(10))
+    fast, slow = draws.run_batch(cfg, idx), draws.run_batch({**cfg, "engine": "compiled"}, idx)
+    first = 2 + len(draws.DRAW_COLUMNS)
+    wall = first + METRIC_KEYS.index("wall_time_s")
+    assert [r[:first] + r[-2:] for r in fast] == [r[:first] + r[-2:] for r in slow]
+    for a, b in zip(fast, slow):  # the same samples; the metrics summed chunk by chunk, not at once
+        assert [a[j] for j in range(first, len(a) - 2) if j != wall] == pytest.approx(
+            [b[j] for j in range(first, len(b) - 2) if j != wall], rel=1e-14, abs=0)
