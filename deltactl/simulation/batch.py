@@ -23,7 +23,7 @@ from deltactl.errors import InvalidInput, InvalidType
 from deltactl.model.params import Params
 from deltactl.simulation.engines import applied, make_engine
 from deltactl.simulation.horizon import Horizon
-from deltactl.simulation.lockstep import LANES, lockstep_loop
+from deltactl.simulation.lockstep import lockstep_loop
 from deltactl.simulation.metrics import MetricsAccumulator
 from deltactl.simulation.runner import (
     Collector,
@@ -147,7 +147,7 @@ def _structure(lane):
     return (lane.engine.measured, lane.engine.delay) if lane.engine is not None else None
 
 
-def run_many(horizon, controller, runs, lanes=LANES, trajectories=False, vector_math=None):
+def run_many(horizon, controller, runs, lanes=None, trajectories=False, vector_math=None):
     """Run ``controller`` over ``horizon`` for each of ``runs``, ``lanes`` at a time in lockstep.
 
     Parameters
@@ -158,8 +158,9 @@ def run_many(horizon, controller, runs, lanes=LANES, trajectories=False, vector_
     controller : str or controller instance
         The law; a :class:`Run` may carry its own instance (other gains, same law).
     runs : sequence of Run
-    lanes : int
-        Runs per lockstep group (a compile-time width; 8 by default).
+    lanes : int, optional
+        Runs per lockstep group (a compile-time width; default 4 where the lanes use the
+        scalar libm, 8 where they use the vector math: :func:`~.lockstep.lockstep_loop`).
     trajectories : bool
         Keep every sample (the arrays of :class:`SimulationResult`); otherwise only the metrics.
     vector_math : int, optional
@@ -205,8 +206,7 @@ def _run_group(horizon, loop, group):
     for chunk in horizon.chunks():
         if not any(g.live for g in group):
             break
-        d = [horizon.disturbance_at(chunk, g.func, g.scale).T for g in group]
-        d = np.ascontiguousarray(np.stack(d + [d[0]] * (B - n), -1))
+        d = _disturbances(horizon, chunk, group, B)
         X_first = X[:loop.nx].copy()
         t0 = time.perf_counter()
         if sampled is None:
@@ -219,6 +219,28 @@ def _run_group(horizon, loop, group):
             if not g.live:
                 diverged[lane] = max(diverged[lane], 0)
     return [_finish(horizon, check, loop, g, X[:, lane], wall / n) for lane, g in enumerate(group)]
+
+
+def _disturbances(horizon, chunk, group, B):
+    """The lanes' disturbances at the chunk's stage times, ``(2 steps + 1, 3, B)`` C-contiguous.
+
+    The paper's disturbance is ``scale [sin 20t, cos 20t, sin 20t]``: its sine and cosine are
+    computed once for every lane that scales it (the same products as
+    :meth:`Horizon.disturbance_at`, bit for bit), a callable's per lane; padding repeats lane 0.
+    """
+    d = np.empty((len(chunk.t), 3, B))
+    scaled = [lane for lane, g in enumerate(group) if g.func is None]
+    if scaled:
+        t20 = 20 * chunk.t
+        sin, cos = np.sin(t20), np.cos(t20)
+        scales = np.array([group[lane].scale for lane in scaled], float)
+        d[:, 0, scaled] = d[:, 2, scaled] = scales * sin[:, None]
+        d[:, 1, scaled] = scales * cos[:, None]
+    for lane, g in enumerate(group):
+        if g.func is not None:
+            d[:, :, lane] = horizon.disturbance_at(chunk, g.func, g.scale).T
+    d[:, :, len(group):] = d[:, :, :1]
+    return d
 
 
 class _SampledGroup:
@@ -315,7 +337,7 @@ def _per_run(values):
 
 def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=True, *, gains=None, params=None,
                   model_params=None, trajectory=None, h=1e-4, mode="continuous", control_rate=1000.0,
-                  output_rate=1000.0, engine="lockstep", robot=None, sensing=None, lanes=LANES,
+                  output_rate=1000.0, engine="lockstep", robot=None, sensing=None, lanes=None,
                   trajectories=False, **options):
     """Simulate many runs of :func:`~deltactl.simulation.runner.simulate`, in lockstep batches.
 
@@ -332,8 +354,9 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
     ----------
     engine : {"lockstep", "compiled", "python"}
         The lockstep loop, or :func:`simulate`'s engines run by run.
-    lanes : int
-        Runs advanced together by the lockstep loop (a compile-time width, 8 by default).
+    lanes : int, optional
+        Runs advanced together by the lockstep loop (a compile-time width; by default 4 where
+        the lanes use the scalar libm, 8 where they use the vector math).
     trajectories : bool
         Keep every output sample in the results (otherwise their arrays are empty and only
         ``metrics``, ``complete``, ``diverged_at`` and ``final_state`` are filled).

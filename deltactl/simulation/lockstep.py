@@ -33,10 +33,14 @@ from deltactl.model.build import (
 )
 from deltactl.model.library import _locate
 
-__all__ = ["LANES", "EXACT_LAWS", "MODES", "LockstepLoop", "lockstep_loop", "lockstep_flags"]
+__all__ = ["LANES", "EXACT_LANES", "EXACT_LAWS", "MODES", "LockstepLoop", "lockstep_loop",
+           "lockstep_flags"]
 
-#: Lanes of a lockstep build unless asked otherwise (runs advanced together).
+#: Lanes of a lockstep build whose lanes use the vector math, unless asked otherwise.
 LANES = 8
+#: Lanes of a build whose lanes use the scalar libm: its calls go lane by lane whatever the width,
+#: and 8 lanes keep two registers per value live (more spills): 5-10 % slower than 4 on AVX2.
+EXACT_LANES = 4
 #: The laws whose trajectories amplify a rounding difference (their switching on ``s`` chatters):
 #: a last-bit difference of libmvec's sin or cos grows to 1e-4 relative in theta within 0.2 s,
 #: so they run the scalar libm in every lane (bitwise the scalar C) unless asked otherwise.
@@ -301,16 +305,20 @@ class LockstepLoop:
 _LOOPS = {}
 
 
-def lockstep_loop(library, controller, lanes=LANES, vector_math=None, mode="continuous"):
+def lockstep_loop(library, controller, lanes=None, vector_math=None, mode="continuous"):
     """The process-wide :class:`LockstepLoop` of ``controller`` in ``mode`` for ``library``'s code.
 
-    ``vector_math`` None is libmvec for every law but :data:`EXACT_LAWS` in continuous mode, and
-    the scalar libm in every lane otherwise: in sampled mode the encoder's rounding turns a last-bit
-    difference into a whole count, and PD's lanes with libmvec drift to 1.6e-10 relative in theta
-    over 2 s even without an encoder, so every law's lanes there are bitwise the scalar engine's.
+    ``lanes`` None is :data:`EXACT_LANES` for a build without the vector math, :data:`LANES`
+    otherwise.  ``vector_math`` None is libmvec for every law but :data:`EXACT_LAWS` in
+    continuous mode, and the scalar libm in every lane otherwise: in sampled mode the encoder's
+    rounding turns a last-bit difference into a whole count, and PD's lanes with libmvec drift
+    to 1.6e-10 relative in theta over 2 s even without an encoder, so every law's lanes there
+    are bitwise the scalar engine's.
     """
     if vector_math is None and (controller in EXACT_LAWS or mode != "continuous"):
         vector_math = 0
+    if lanes is None:  # the widths measured fastest on this machine (docs/speed.md)
+        lanes = EXACT_LANES if vector_math == 0 else LANES
     key = (library.c_sha256, controller, int(lanes), vector_math, mode)
     if key not in _LOOPS:
         _LOOPS[key] = LockstepLoop(library.manifest, controller, int(lanes), vector_math, mode)

@@ -20,7 +20,7 @@ from deltactl.validation import choice, integer, positive
 __all__ = ["run_sweep", "DEFAULT_BATCH_SIZE"]
 
 #: Largest number of samples in one batch (each batch runs every controller on each of its samples):
-#: four lockstep groups of 8 lanes (deltactl.simulation.lockstep.LANES).
+#: four lockstep groups of 8 lanes, or eight of 4 (deltactl.simulation.lockstep.LANES, EXACT_LANES).
 DEFAULT_BATCH_SIZE = 32
 _DRAWS = ("numpy.random.default_rng([seed, sample]): uniform factors of m1, m2, mP, I1, I2, "
           "then the disturbance scale, the payload (kg), the Coulomb friction (N m), the rotor inertia "

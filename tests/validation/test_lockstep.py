@@ -77,7 +77,7 @@ def horizon():
 
 @pytest.mark.parametrize("controller", CONTROLLER_NAMES)
 def test_every_lane_is_the_scalar_run(horizon, controller):
-    runs = _runs(11, fling_at=3)  # 8 + 3 lanes; one lane leaves the workspace mid-run
+    runs = _runs(11, fling_at=3)  # not a multiple of 4 or 8; one lane leaves the workspace
     lanes = run_many(horizon, controller, runs, trajectories=True)
     for r, lane in zip(runs, lanes):
         scalar = run_horizon(horizon, controller, r.model_params, r.disturbance, params=r.params)
@@ -146,7 +146,7 @@ def _assert_bitwise(lane, scalar):
 
 @pytest.mark.parametrize("controller", CONTROLLER_NAMES)
 def test_sampled_lanes_are_the_scalar_runs_bitwise(controller):
-    """Sampled at 1 kHz with encoders, noise and a delay of 2 periods: 8 + 3 lanes, one flung out.
+    """Sampled at 1 kHz with encoders, noise and a delay of 2 periods: 11 lanes, one flung out.
 
     Every law's sampled lanes use the scalar libm (the encoder's rounding would turn a last-bit
     difference into a count), so each lane is the scalar sampled engine's run bit for bit.
