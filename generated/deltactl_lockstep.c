@@ -68,6 +68,131 @@ typedef double v4 __attribute__((vector_size(32)));
         a = _ZGVdN4v_##NAME(a); memcpy((double *)&x + l, &a, 32); } \
     } else { for (int l = 0; l < B; ++l) x[l] = NAME(x[l]); } \
     return x; }
+/* DELTACTL_XMATH (AVX2 and FMA, B a multiple of 4): sin and cos 4 lanes at a time, bit for bit
+ * glibc's __sin_fma and __cos_fma (the variants its ifunc takes on such a CPU): the arithmetic
+ * of s_sin.c for |x| < 2.426265, its fused multiply-adds where that binary has them, written
+ * out; each lane beyond (and inf, NaN) calls the scalar libm.  The table (sin and cos of k/128
+ * with their tails) is the system libm's own, set by lockstep_xmath_table before any call; the
+ * runtime checks lockstep_xmath_check against the scalar libm before it uses a build. */
+#ifndef DELTACTL_XMATH
+#define DELTACTL_XMATH 0
+#endif
+#if DELTACTL_XMATH && ((DELTACTL_LANES % 4 != 0) || !defined(__AVX2__) || !defined(__FMA__))
+#error "DELTACTL_XMATH needs AVX2, FMA and DELTACTL_LANES a multiple of 4"
+#endif
+#if DELTACTL_XMATH
+#include <immintrin.h>
+typedef long long x4l __attribute__((vector_size(32)));
+static double xm_tab[440] __attribute__((aligned(32)));
+#define XF(a, b, c) ((v4)_mm256_fmadd_pd((__m256d)(a), (__m256d)(b), (__m256d)(c)))  /* a b + c */
+#define XFN(a, b, c) ((v4)_mm256_fnmadd_pd((__m256d)(a), (__m256d)(b), (__m256d)(c))) /* c - a b */
+#define XFS(a, b, c) ((v4)_mm256_fmsub_pd((__m256d)(a), (__m256d)(b), (__m256d)(c)))  /* a b - c */
+static inline v4 xb(double v) { return (v4){v, v, v, v}; }
+static inline v4 xsel(x4l m, v4 a, v4 b) { return (v4)((m & (x4l)a) | (~m & (x4l)b)); }
+static inline v4 xabs(v4 x) { return (v4)((x4l)x & 0x7fffffffffffffffLL); }
+static inline v4 xsign(v4 m, v4 s) { return (v4)((x4l)xabs(m) | ((x4l)s & (x4l)xb(-0.0))); }
+static inline x4l xm_hi(v4 x) { return ((x4l)x >> 32) & 0x7fffffff; }
+static const double xm_big = 0x1.8p45, xm_hp0 = 0x1.921fb54442d18p0, xm_hp1 = 0x1.1a62633145c07p-54;
+static const double xm_sn3 = -1.66666666666664880952546298448555E-01;
+static const double xm_sn5 = 8.33333214285722277379541354343671E-03;
+static const double xm_cs2 = 4.99999999999999999999950396842453E-01;
+static const double xm_cs4 = -4.16666666666664434524222570944589E-02;
+static const double xm_cs6 = 1.38888874007937613028114285595617E-03;
+static const double xm_s1 = -0x1.5555555555555p-3, xm_s2 = 0x1.1111111110ECEp-7;
+static const double xm_s3 = -0x1.A01A019DB08B8p-13, xm_s4 = 0x1.71DE27B9A7ED9p-19;
+static const double xm_s5 = -0x1.ADDFFC2FCDF59p-26;
+/* The table rows (sin k/128, its tail, cos k/128, its tail) of u = big + A, one per lane. */
+static inline void xm_look(v4 u, v4 *sn, v4 *ssn, v4 *cs, v4 *ccs) {
+  x4l k = ((x4l)u & 0xffffffff) << 2;
+  __m256d r0 = _mm256_load_pd(xm_tab + k[0]), r1 = _mm256_load_pd(xm_tab + k[1]);
+  __m256d r2 = _mm256_load_pd(xm_tab + k[2]), r3 = _mm256_load_pd(xm_tab + k[3]);
+  __m256d t0 = _mm256_unpacklo_pd(r0, r1), t1 = _mm256_unpackhi_pd(r0, r1);
+  __m256d t2 = _mm256_unpacklo_pd(r2, r3), t3 = _mm256_unpackhi_pd(r2, r3);
+  *sn = (v4)_mm256_permute2f128_pd(t0, t2, 0x20);
+  *cs = (v4)_mm256_permute2f128_pd(t0, t2, 0x31);
+  *ssn = (v4)_mm256_permute2f128_pd(t1, t3, 0x20);
+  *ccs = (v4)_mm256_permute2f128_pd(t1, t3, 0x31);
+}
+/* s_sin.c's TAYLOR_SIN: sin(a + da) for |a| < 0.126. */
+static inline v4 xm_taylor(v4 a, v4 da) {
+  v4 xx = a * a;
+  v4 p = XF(XF(XF(XF(xb(xm_s5), xx, xb(xm_s4)), xx, xb(xm_s3)), xx, xb(xm_s2)), xx, xb(xm_s1));
+  return a + XF(xx, XFS(p, a, xb(0.5) * da), da);
+}
+/* Both table forms at A = |a| < 0.855469: do_sin's (before its copysign) with the signed tail
+ * ds, and do_cos's with the signed tail dc. */
+static inline void xm_forms(v4 A, v4 ds, v4 dc, v4 *sinform, v4 *cosform) {
+  v4 u = xb(xm_big) + A, y = A - (u - xb(xm_big)), yy = y * y, sn, ssn, cs, ccs;
+  xm_look(u, &sn, &ssn, &cs, &ccs);
+  v4 s = y + XF(y * yy, XF(yy, xb(xm_sn5), xb(xm_sn3)), ds);
+  v4 c = XF(y, ds, yy * XF(yy, XF(yy, xb(xm_cs6), xb(xm_cs4)), xb(xm_cs2)));
+  *sinform = sn + XF(s, cs, XFN(c, sn, XF(s, ccs, ssn)));
+  v4 z = y + dc, zz = z * z;
+  v4 s2 = XF(z * zz, XF(zz, xb(xm_sn5), xb(xm_sn3)), z);
+  v4 c2 = zz * XF(zz, XF(zz, xb(xm_cs6), xb(xm_cs4)), xb(xm_cs2));
+  *cosform = cs + XFN(s2, sn, XFN(c2, cs, XFN(s2, ssn, ccs)));
+}
+/* sin: x below 2^-26; do_sin(x, 0) below 0.855469; copysign(do_cos(pi/2 - |x|), x) below
+ * 2.426265; the scalar libm beyond. */
+static inline v4 xm_sin(v4 x0) {
+  x4l k0 = xm_hi(x0);
+  v4 x = xsel(k0 < 0x400368fd, x0, xb(0.5)), ax = xabs(x), t = xb(xm_hp0) - ax, sf, cf;
+  x4l near = xm_hi(x) < 0x3feb6000;
+  xm_forms(xsel(near, ax, xabs(t)), xsel(x <= 0, xb(-0.0), xb(0.0)),
+           xsel(t < 0, xb(-xm_hp1), xb(xm_hp1)), &sf, &cf);
+  v4 r = xsel(near, xsel(ax < 0.126, xm_taylor(x, xb(0.0)), xsign(sf, x)), xsign(cf, x));
+  r = xsel(xm_hi(x) < 0x3e500000, x, r);
+  for (int l = 0; l < 4; ++l)
+    if (k0[l] >= 0x400368fd) r[l] = sin(x0[l]);
+  return r;
+}
+/* cos: 1 below 2^-27; do_cos(x, 0) below 0.855469; do_sin(pi/2 - |x| as a + da) below
+ * 2.426265; the scalar libm beyond. */
+static inline v4 xm_cos(v4 x0) {
+  x4l k0 = xm_hi(x0);
+  v4 x = xsel(k0 < 0x400368fd, x0, xb(0.5)), ax = xabs(x), sf, cf;
+  v4 y = xb(xm_hp0) - ax, a = y + xb(xm_hp1), da = (y - a) + xb(xm_hp1);
+  x4l near = xm_hi(x) < 0x3feb6000;
+  xm_forms(xsel(near, ax, xabs(a)), xsel(a <= 0, -da, da), xsel(x < 0, xb(-0.0), xb(0.0)), &sf,
+           &cf);
+  v4 mid = xsel(xabs(a) < 0.126, xm_taylor(a, da), xsign(sf, a));
+  v4 r = xsel(xm_hi(x) < 0x3e400000, xb(1.0), xsel(near, cf, mid));
+  for (int l = 0; l < 4; ++l)
+    if (k0[l] >= 0x400368fd) r[l] = cos(x0[l]);
+  return r;
+}
+#define DL_XM(NAME) \
+  for (int l = 0; l < B; l += 4) { v4 a; memcpy(&a, (double *)&x + l, 32); a = xm_##NAME(a); \
+    memcpy((double *)&x + l, &a, 32); }
+/* The system libm's table (440 doubles), before any call. */
+void lockstep_xmath_table(const double *tab) { memcpy(xm_tab, tab, sizeof xm_tab); }
+/* How many of x[0..n) (n a multiple of 4) give a sin or cos other than the scalar libm's. */
+long lockstep_xmath_check(long n, const double *x) {
+  long bad = 0;
+  for (long i = 0; i + 4 <= n; i += 4) {
+    v4 a, s, c;
+    memcpy(&a, x + i, 32);
+    s = xm_sin(a);
+    c = xm_cos(a);
+    for (int l = 0; l < 4; ++l) {
+      double ws = sin(x[i + l]), wc = cos(x[i + l]);
+      bad += memcmp(&ws, &s[l], 8) != 0 || memcmp(&wc, &c[l], 8) != 0;
+    }
+  }
+  return bad;
+}
+#else
+#define DL_XM(NAME)
+#endif
+#define DL_MATH1X(NAME, BIT) \
+  v4 _ZGVdN4v_##NAME(v4); \
+  static inline vd v_##NAME(vd x) { \
+    if (DELTACTL_VMATH & BIT) { \
+      for (int l = 0; l < B; l += 4) { v4 a; memcpy(&a, (double *)&x + l, 32); \
+        a = _ZGVdN4v_##NAME(a); memcpy((double *)&x + l, &a, 32); } \
+    } else if (DELTACTL_XMATH) { DL_XM(NAME) \
+    } else { for (int l = 0; l < B; ++l) x[l] = NAME(x[l]); } \
+    return x; }
 #define DL_MATH2(NAME, BIT) \
   v4 _ZGVdN4vv_##NAME(v4, v4); \
   static inline vd v_##NAME(vd x, vd y) { \
@@ -77,21 +202,26 @@ typedef double v4 __attribute__((vector_size(32)));
         memcpy((double *)&x + l, &a, 32); } \
     } else { for (int l = 0; l < B; ++l) x[l] = NAME(x[l], y[l]); } \
     return x; }
-DL_MATH1(sin, DL_VM_SIN)
-DL_MATH1(cos, DL_VM_COS)
+DL_MATH1X(sin, DL_VM_SIN)
+DL_MATH1X(cos, DL_VM_COS)
 DL_MATH1(exp, DL_VM_EXP)
 DL_MATH1(tanh, DL_VM_TANH)
 DL_MATH1(atan, DL_VM_ATAN)
 DL_MATH1(asin, DL_VM_ASIN)
 DL_MATH2(atan2, DL_VM_ATAN2)
 static inline void v_sincos(vd x, vd *s, vd *c) {
-  if (DELTACTL_VMATH & (DL_VM_SIN | DL_VM_COS)) { *s = v_sin(x); *c = v_cos(x); return; }
+  if (DELTACTL_VMATH & (DL_VM_SIN | DL_VM_COS) || DELTACTL_XMATH) {
+    *s = v_sin(x);
+    *c = v_cos(x);
+    return;
+  }
   for (int l = 0; l < B; ++l) { double a, b; sincos(x[l], &a, &b); (*s)[l] = a; (*c)[l] = b; }
 }
 
 /* Lanes this file was built for, and the vector-math mask. */
 int lockstep_lanes(void) { return B; }
 int lockstep_vector_math(void) { return DELTACTL_VMATH; }
+int lockstep_xmath(void) { return DELTACTL_XMATH; }
 
 #if DELTACTL_MODE & 2  /* the sampled mode's plant, every law's */
 /* plant_step, 5037 instructions, on B lanes. */

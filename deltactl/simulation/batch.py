@@ -18,12 +18,11 @@ import types
 import numpy as np
 
 from deltactl.control.controllers import make_controller
-from deltactl.control.sensing import Sensing
 from deltactl.errors import InvalidInput, InvalidType
 from deltactl.model.params import Params
 from deltactl.simulation.engines import applied, make_engine
 from deltactl.simulation.horizon import Horizon
-from deltactl.simulation.lockstep import lockstep_loop
+from deltactl.simulation.lockstep import LOCKSTEP_SENSING, lockstep_covers, lockstep_loop
 from deltactl.simulation.metrics import MetricsAccumulator
 from deltactl.simulation.runner import (
     Collector,
@@ -37,34 +36,6 @@ from deltactl.simulation.runner import (
 )
 
 __all__ = ["simulate_many", "run_many", "Run", "lockstep_covers", "LOCKSTEP_SENSING"]
-
-#: The :class:`~deltactl.control.sensing.Sensing` fields the lockstep sampled loop implements; a
-#: sensing with any other field away from its default runs on the scalar engine.
-LOCKSTEP_SENSING = ("encoder_counts", "noise", "velocity_cutoff", "delay", "seed")
-
-
-def lockstep_covers(horizon, sensing=None):
-    """Whether the lockstep loop runs exactly what the scalar engine runs for these options.
-
-    Parameters
-    ----------
-    horizon : Horizon
-    sensing : Sensing, optional
-
-    Returns
-    -------
-    bool
-        False for an output sample split into pieces (longer than a chunk), and for a sensing
-        that is not a :class:`Sensing` or sets an option beyond :data:`LOCKSTEP_SENSING`.
-    """
-    if horizon.piece is not None:
-        return False
-    if sensing is None:
-        return True
-    if type(sensing) is not Sensing:
-        return False
-    return all(f.name in LOCKSTEP_SENSING or getattr(sensing, f.name) == f.default
-               for f in dataclasses.fields(sensing))
 
 
 @dataclasses.dataclass

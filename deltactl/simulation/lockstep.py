@@ -10,6 +10,7 @@ the scalar functions' on load.
 """
 
 import ctypes
+import dataclasses
 import hashlib
 import os
 import subprocess
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from deltactl.contract import CONTROLLER_NAMES, state_size
+from deltactl.control.sensing import Sensing
 from deltactl.errors import GeneratedCodeError, InvalidInput
 from deltactl.model.build import (
     cache_dir,
@@ -32,9 +34,10 @@ from deltactl.model.build import (
     verified,
 )
 from deltactl.model.library import _locate
+from deltactl.simulation.exact_math import verify_exact_math
 
 __all__ = ["LANES", "EXACT_LANES", "EXACT_LAWS", "MODES", "LockstepLoop", "lockstep_loop",
-           "lockstep_flags"]
+           "lockstep_flags", "lockstep_covers", "LOCKSTEP_SENSING"]
 
 #: Lanes of a lockstep build whose lanes use the vector math, unless asked otherwise.
 LANES = 8
@@ -62,12 +65,14 @@ def _cpu_flags():
     return set()
 
 
-def lockstep_flags(lanes, vector_math=None):
+def lockstep_flags(lanes, vector_math=None, exact_math=True):
     """The compiler flags of a lockstep build for ``lanes`` lanes on this machine.
 
     AVX2 and FMA (when the CPU has them) give 256-bit vectors and glibc's libmvec; contraction
     into fused multiply-adds stays off so every lane computes what the scalar C computes.
-    ``vector_math`` is the ``DELTACTL_VMATH`` mask (default: the file's, all of libmvec).
+    ``vector_math`` is the ``DELTACTL_VMATH`` mask (default: the file's, all of libmvec).  A
+    build without libmvec (mask 0) takes deltactl's exact vector sin and cos
+    (``DELTACTL_XMATH``, :mod:`~deltactl.simulation.exact_math`) when ``exact_math``.
     """
     flags = list(_BASE_FLAGS)
     vec = {"avx2", "fma"} <= _cpu_flags() and sys.platform.startswith("linux")
@@ -75,6 +80,8 @@ def lockstep_flags(lanes, vector_math=None):
         flags += ["-mavx2", "-mfma"]
     if vector_math is not None or not vec or lanes % 4:
         flags.append(f"-DDELTACTL_VMATH={0 if not vec or lanes % 4 else int(vector_math)}")
+    if exact_math and vec and not lanes % 4 and vector_math == 0:
+        flags.append("-DDELTACTL_XMATH=1")
     return flags
 
 
@@ -160,9 +167,14 @@ class LockstepLoop:
         if not c_file.is_file() or sha256(c_file) != section["sha256"]:
             raise GeneratedCodeError(f"{c_file} is missing or does not match the manifest; run `make derive`")
         self.controller, self.lanes, self.nx = controller, int(lanes), state_size(controller)
-        self.flags = lockstep_flags(self.lanes, vector_math)
-        self.path = _build(c_file, CONTROLLER_NAMES.index(controller), self.lanes, self.flags, mode)
-        self._lib = ctypes.CDLL(str(self.path))
+        for exact_math in (True, False):  # the exact vector sin and cos, unless unproven here
+            self.flags = lockstep_flags(self.lanes, vector_math, exact_math)
+            self.path = _build(c_file, CONTROLLER_NAMES.index(controller), self.lanes, self.flags,
+                               mode)
+            self._lib = ctypes.CDLL(str(self.path))
+            self.exact_math = bool(self._lib.lockstep_xmath())
+            if not self.exact_math or verify_exact_math(self._lib):
+                break
         if self._lib.lockstep_lanes() != self.lanes:
             raise GeneratedCodeError(f"{self.path} was not built for {self.lanes} lanes; delete it and rerun")
         self.vector_math = int(self._lib.lockstep_vector_math())
@@ -300,6 +312,35 @@ class LockstepLoop:
         if live < 0:
             raise MemoryError("the lockstep sampled loop could not allocate its loop state")
         return Xs, us
+
+
+#: The :class:`~deltactl.control.sensing.Sensing` fields the lockstep sampled loop implements; a
+#: sensing with any other field away from its default runs on the scalar engine.
+LOCKSTEP_SENSING = ("encoder_counts", "noise", "velocity_cutoff", "delay", "seed")
+
+
+def lockstep_covers(horizon, sensing=None):
+    """Whether the lockstep loop runs exactly what the scalar engine runs for these options.
+
+    Parameters
+    ----------
+    horizon : Horizon
+    sensing : Sensing, optional
+
+    Returns
+    -------
+    bool
+        False for an output sample split into pieces (longer than a chunk), and for a sensing
+        that is not a :class:`Sensing` or sets an option beyond :data:`LOCKSTEP_SENSING`.
+    """
+    if horizon.piece is not None:
+        return False
+    if sensing is None:
+        return True
+    if type(sensing) is not Sensing:
+        return False
+    return all(f.name in LOCKSTEP_SENSING or getattr(sensing, f.name) == f.default
+               for f in dataclasses.fields(sensing))
 
 
 _LOOPS = {}

@@ -250,3 +250,28 @@ def test_sampled_sweep_rows_are_the_scalar_engines():
     for a, b in zip(fast, slow):  # the same samples; the metrics summed chunk by chunk, not at once
         assert [a[j] for j in range(first, len(a) - 2) if j != wall] == pytest.approx(
             [b[j] for j in range(first, len(b) - 2) if j != wall], rel=1e-14, abs=0)
+
+
+def test_exact_vector_sin_cos_are_the_scalar_libms_bit_for_bit():
+    """The exact lanes' vector sin and cos (glibc's __sin_fma / __cos_fma arithmetic, four lanes a
+    call) against the scalar libm on 2^21 arguments over [-3.2, 3.2], every branch point, the
+    signed zeros, infinities and NaN: not one bit differs (else the build is not used at all)."""
+    import ctypes
+
+    from deltactl.model.library import load_library
+    from deltactl.simulation.exact_math import check_arguments, libm_table
+    from deltactl.simulation.lockstep import lockstep_loop
+
+    loop = lockstep_loop(load_library(), "nnsmc")
+    if not loop.exact_math:
+        pytest.skip("no AVX2 and FMA, or no glibc table here: the exact lanes call the scalar libm")
+    tab = libm_table().reshape(-1, 4)
+    k = np.arange(17, len(tab))
+    assert np.array_equal(tab[17:, 0], np.sin(k / 128))
+    assert np.array_equal(tab[17:, 2], np.cos(k / 128))
+    x = np.ascontiguousarray(check_arguments(1 << 21, seed=7))
+    fn = loop._lib.lockstep_xmath_check
+    fn.restype = ctypes.c_long
+    assert fn(ctypes.c_long(len(x)), x.ctypes.data_as(ctypes.POINTER(ctypes.c_double))) == 0
+    wide = np.ascontiguousarray(np.random.default_rng(8).uniform(-1e4, 1e4, 1 << 16))
+    assert fn(ctypes.c_long(len(wide)), wide.ctypes.data_as(ctypes.POINTER(ctypes.c_double))) == 0
