@@ -3,8 +3,9 @@
 Not a test: it measures and prints.  ``python bench/lockstep.py`` runs, in one process and
 alternately (best of ``--repeat``), the compiled scalar engine (``run_horizon``, its loop time)
 and ``run_many`` with B lanes over the same runs (the loop time inside C, and the whole call),
-for NN-SMC (the scalar libm in every lane, bitwise the scalar engine) and CTC (libmvec), and
-then the 1,000-run NN-SMC sweep end to end on a LocalCluster (``--sweep-samples``; 0 skips it).
+for NN-SMC (exact lanes, bitwise the scalar engine), CTC (libmvec), NN-SMC sampled at 1 kHz and
+NN-SMC with libmvec; then a sweep's batch in lockstep and on the scalar engine alternately, and
+the 1,000-run NN-SMC sweep end to end on a LocalCluster (``--sweep-samples``; 0 skips both).
 Times are process CPU time where the machine is shared (the load average is printed).
 """
 
@@ -31,14 +32,15 @@ def _cpu(fn):
     return time.process_time() - t0, out
 
 
-def _measure(controller, duration, lanes_list, repeat, vector_math=None):
+def _measure(controller, duration, lanes_list, repeat, vector_math=None, mode="continuous"):
     """µs per lane-step: the scalar engine's loop, and per B the lockstep C loop and the whole call."""
     P = Params.paper()
-    hz = Horizon(Delta(P), duration=duration)
+    hz = Horizon(Delta(P), duration=duration, mode=mode)
     steps = hz.n
     runs = [Run(P, P.scaled(1.3 - 0.01 * i), 1.0 - 0.01 * i) for i in range(16)]
     with concurrent.futures.ThreadPoolExecutor(2) as pool:  # compile outside the timing, two at once
-        list(pool.map(lambda b: lockstep_loop(hz.robot.library, controller, b, vector_math), lanes_list))
+        list(pool.map(lambda b: lockstep_loop(hz.robot.library, controller, b, vector_math, mode),
+                      lanes_list))
     best = {"scalar": (float("inf"), float("inf"))}
     for _ in range(repeat):
         t, res = _cpu(lambda: [run_horizon(hz, controller, r.model_params, r.disturbance) for r in runs[:4]])
@@ -62,6 +64,24 @@ def _report(controller, best, math):
         print(f"| {B} | {loop * 1e6:.3f} | {call * 1e6:.3f} | {1 / call:,.0f} | {call * 1e6 / s_call:.2f} |")
 
 
+def _batches(repeat):
+    """A sweep's batch (32 paper-length NN-SMC runs) in lockstep and on the scalar engine, alternately."""
+    from deltactl.sweep import draws
+
+    cfg = dict(controllers=["nnsmc"], mass_mismatch=(0.7, 1.3), disturbance_scale=(0.0, 2.0),
+               payload=(0.0, 0.5), seed=0, duration=2.0, h=1e-4)
+    draws.run_batch(cfg, [0])
+    best = {}
+    for _ in range(repeat):
+        for engine, n in (("lockstep", 32), ("compiled", 8)):
+            t, _ = _cpu(lambda e=engine, k=n: draws.run_batch({**cfg, "engine": e}, list(range(k))))
+            best[engine] = min(best.get(engine, 1e9), t / n)
+    fast, slow = best["lockstep"], best["compiled"]
+    print(f"\nsweep batch (run_batch, paper-length NN-SMC, CPU s per run, best of {repeat}): "
+          f"lockstep {fast:.3f}, scalar engine {slow:.3f} ({fast / slow:.2f}x); 1,000 runs: "
+          f"{1000 * fast:.0f} s of CPU in lockstep, {1000 * slow:.0f} s scalar")
+
+
 def _sweep(samples):
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -77,15 +97,19 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sweep-samples", type=int, default=1000)
     ap.add_argument("--lanes", default="1,4,8,16", help="lane counts (default 1,4,8,16)")
-    ap.add_argument("--cases", type=int, default=3, help="the first N of: NN-SMC exact, CTC, NN-SMC libmvec")
+    ap.add_argument("--cases", type=int, default=4,
+                    help="the first N of: NN-SMC exact, CTC, NN-SMC sampled, NN-SMC libmvec")
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     lanes = tuple(int(b) for b in args.lanes.split(","))
-    cases = (("nnsmc", "scalar libm per lane", None), ("ctc", "libmvec", None), ("nnsmc", "libmvec, not bitwise", 127))
-    for controller, math, vm in cases[:args.cases]:
-        best = _measure(controller, args.duration, lanes, args.repeat, vm)
+    cases = (("nnsmc", "exact lanes", None, "continuous"), ("ctc", "libmvec", None, "continuous"),
+             ("nnsmc", "sampled at 1 kHz, exact lanes", None, "sampled"),
+             ("nnsmc", "libmvec, not bitwise", 127, "continuous"))
+    for controller, math, vm, mode in cases[:args.cases]:
+        best = _measure(controller, args.duration, lanes, args.repeat, vm, mode)
         _report(controller, best, math)
     if args.sweep_samples:
+        _batches(args.repeat)
         _sweep(args.sweep_samples)
 
 
