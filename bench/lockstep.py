@@ -65,7 +65,7 @@ def _report(controller, best, math):
 
 
 def _batches(repeat):
-    """A sweep's batch (32 paper-length NN-SMC runs) in lockstep and on the scalar engine, alternately."""
+    """A sweep's batch (32 paper-length NN-SMC runs), in lockstep and on the scalar engine."""
     from deltactl.sweep import draws
 
     cfg = dict(controllers=["nnsmc"], mass_mismatch=(0.7, 1.3), disturbance_scale=(0.0, 2.0),
