@@ -1,4 +1,4 @@
-"""Compile every controller's lockstep loop (the default lanes and math) into a folder, in parallel.
+"""Compile every controller's lockstep loops (both modes, default lanes and math) into a folder.
 
 ``make test`` runs this into build/model before pytest starts, so that no test's time limit
 includes a lockstep compile and the session caches of the test processes (``seed_cache``)
@@ -31,7 +31,8 @@ def main(argv=None):
     library = Delta(Params.paper()).library
     # each compile is a subprocess, so threads run them side by side
     with concurrent.futures.ThreadPoolExecutor(max(1, args.jobs)) as pool:
-        for loop in pool.map(lambda c: lockstep_loop(library, c), CONTROLLER_NAMES):
+        builds = [(c, m) for m in ("continuous", "sampled") for c in CONTROLLER_NAMES]
+        for loop in pool.map(lambda cm: lockstep_loop(library, cm[0], mode=cm[1]), builds):
             print(f"lockstep {loop.controller}: {loop.path.name}")
 
 

@@ -20,7 +20,7 @@ from deltactl.validation import choice, integer, positive
 __all__ = ["run_sweep", "DEFAULT_BATCH_SIZE"]
 
 #: Largest number of samples in one batch (each batch runs every controller on each of its samples):
-#: four lockstep groups of 8 lanes (deltactl.simulation.lockstep.LANES).
+#: four lockstep groups of 8 lanes, or eight of 4 (deltactl.simulation.lockstep.LANES, EXACT_LANES).
 DEFAULT_BATCH_SIZE = 32
 _DRAWS = ("numpy.random.default_rng([seed, sample]): uniform factors of m1, m2, mP, I1, I2, "
           "then the disturbance scale, the payload (kg), the Coulomb friction (N m), the rotor inertia "
@@ -238,9 +238,9 @@ def run_sweep(out, samples=1000, controllers=("ctc", "smc", "nnsmc"), mass_misma
 
 def _build_lockstep(config):
     """Compile the lockstep loops the batches will use here, once, before any worker needs them."""
-    if config.get("mode", "continuous") == "continuous":
+    if config.get("engine", "lockstep") == "lockstep":
         from deltactl.model.library import load_library
         from deltactl.simulation.lockstep import lockstep_loop
 
         for name in config["controllers"]:
-            lockstep_loop(load_library(), name)
+            lockstep_loop(load_library(), name, mode=config.get("mode", "continuous"))

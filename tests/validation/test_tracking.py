@@ -206,5 +206,7 @@ def test_simulate_many_takes_the_options(industrial):
     assert [r.metrics["rms_platform_error_m"] for r in many] == [
         one.metrics["rms_platform_error_m"]
     ] * 2
-    with pytest.raises(InvalidInput, match="tracking"):
-        simulate_many("ctc", params=[industrial.params], tracking=Tracking.all())
+    # the lockstep loop has no tracking options: such runs go to the scalar engine, unchanged
+    routed = simulate_many("ctc", params=[industrial.params], robot=industrial, **kw)
+    assert routed[0].options["engine"] == "compiled"
+    assert routed[0].metrics["rms_platform_error_m"] == one.metrics["rms_platform_error_m"]
