@@ -52,28 +52,62 @@ def initial_state(controller, ref0):
     return np.concatenate([ref0[0:6], np.zeros(NZ[controller])])
 
 
+def _padded(n):
+    """The batch length the model is called with for ``n`` loops: the next power of two.
+
+    ``Delta`` runs a batch as maps of power-of-two lengths, one call each; padding the
+    batch (repeating its last row) makes one call of each model function per stage.  Each
+    row is evaluated by the same compiled code whatever the batch, so the padding changes no
+    value.
+    """
+    return 1 << max(n - 1, 0).bit_length()
+
+
+def _rows_of(ks):
+    """Row indices ``ks`` as a slice when they are consecutive (a view, not a copy)."""
+    if ks == list(range(ks[0], ks[-1] + 1)):
+        return slice(ks[0], ks[-1] + 1)
+    return np.array(ks)
+
+
+def _pad(a, n):
+    return a if len(a) == n else np.concatenate([a, np.repeat(a[-1:], n - len(a), axis=0)])
+
+
 class _Laws:
-    """The laws of several loops evaluated together: one batched call per model term, one law per gain set."""
+    """The laws of several loops evaluated together: one batched call per model term, one law per
+    gain set.  The loops' states are the rows of one array (L, 15), zero beyond a loop's size."""
 
     def __init__(self, model, specs):
         self.model, self.specs = model, specs
         self.sizes = [6 + NZ[c] for c, _ in specs]
         self.offsets = np.cumsum([0] + self.sizes)
+        self.n, self.n_pad = len(specs), _padded(len(specs))
         groups = {}
         for k, (c, g) in enumerate(specs):  # loops with the same controller and gains share one law call
-            groups.setdefault((c, id(g)), []).append(k)
-        self.groups = [(specs[ks[0]][0], specs[ks[0]][1], np.array(ks)) for ks in groups.values()]
+            key = (c, tuple((name, np.asarray(v, float).tobytes()) for name, v in sorted(g.items())))
+            groups.setdefault(key, []).append(k)
+        self.groups = [(specs[ks[0]][0], specs[ks[0]][1], _rows_of(ks)) for ks in groups.values()]
 
     def split(self, Y):
         return [Y[a:b] for a, b in zip(self.offsets[:-1], self.offsets[1:])]
 
-    def __call__(self, Xs, ref):
-        """``(u (L, 3), [dz per loop])`` for the loops' states ``Xs`` and one reference sample."""
-        theta = np.array([X[0:3] for X in Xs])
-        dtheta = np.array([X[3:6] for X in Xs])
-        terms = ModelTerms(self.model, theta, dtheta)
-        u = np.empty((len(Xs), 3))
-        dzs = [np.zeros(0)] * len(Xs)
+    def stack(self, Xs):
+        """The rows (L, 15) of the loops' states ``Xs`` (one array per loop)."""
+        Y = np.zeros((self.n, 15))
+        for k, X in enumerate(Xs):
+            Y[k, :len(X)] = X
+        return Y
+
+    def unstack(self, Y):
+        return [Y[k, :m] for k, m in enumerate(self.sizes)]
+
+    def __call__(self, Y, ref):
+        """``(u (L, 3), dz (L, 9))`` for the loops' states ``Y`` (L, 15) and one reference sample."""
+        n = self.n_pad
+        terms = ModelTerms(self.model, _pad(Y[:, 0:3], n), _pad(Y[:, 3:6], n))
+        u = np.empty((self.n, 3))
+        dz = np.zeros((self.n, 9))
         for c, g, ks in self.groups:
             t = _Rows(terms, ks)
             if c == "ctc":
@@ -81,12 +115,9 @@ class _Laws:
             elif c == "smc":
                 u[ks] = smc(t, ref, g["Lambda"], g["Kpd"], g["Ks"], g["arctan_c"])
             else:
-                z = np.array([Xs[k][6:15] for k in ks])
-                u[ks], dz = nnsmc(t, ref, z, g["Lambda"], g["Kpd"], g["eta"], g["gamma"], g["rbf_width"],
-                                  g["rbf_centre"], g["kappa"])
-                for k, row in zip(ks, dz):
-                    dzs[k] = row
-        return u, dzs
+                u[ks], dz[ks] = nnsmc(t, ref, Y[ks, 6:15], g["Lambda"], g["Kpd"], g["eta"],
+                                      g["gamma"], g["rbf_width"], g["rbf_centre"], g["kappa"])
+        return u, dz
 
 
 class _Rows:
@@ -108,13 +139,15 @@ class Run:
         return self.X[:, 0:3]
 
 
-def _plant(robot, Xs, u, d, limit=np.inf):
-    """``[dtheta, ddtheta]`` of every loop's plant under ``clip(u, -lim, lim) + d``, batched."""
-    th = np.array([X[0:3] for X in Xs])
-    dth = np.array([X[3:6] for X in Xs])
+def _plant(robot, x6, u, d, limit=np.inf):
+    """``[dtheta, ddtheta]`` (L, 6) of every loop's plant (rows of ``x6``) under
+    ``clip(u, -lim, lim) + d``, batched."""
+    n = len(x6)
     applied = u if limit == np.inf else np.clip(u, -limit, limit)
-    dd = np.asarray(robot.forward_dynamics(th, dth, applied + d)).reshape(-1, 3)
-    return [np.concatenate([a, b]) for a, b in zip(dth, dd)]
+    m = _padded(n)
+    dd = np.asarray(robot.forward_dynamics(_pad(x6[:, 0:3], m), _pad(x6[:, 3:6], m),
+                                           _pad(applied + d, m))).reshape(-1, 3)
+    return np.hstack([x6[:, 3:6], dd[:n]])
 
 
 def _stage_inputs(robot, steps, h, dist_scale):
@@ -129,6 +162,12 @@ def _start(specs, ref0, X0):
     return [np.array(X, float) for X in X0]
 
 
+def _runs(laws, t, Xs, u):
+    """One :class:`Run` per loop from the recorded rows: ``Xs`` (n, L, 15), ``u`` (n, L, 3)."""
+    Xs, u = np.array(Xs), np.array(u)
+    return [Run(t, Xs[:, k, :m], u[:, k]) for k, m in enumerate(laws.sizes)]
+
+
 def rk4_loop(robot, model, specs, duration, h=1e-4, every=1, disturbance_scale=1.0, X0=None,
              limit=np.inf):
     """The continuous mode: classical RK4, the law at every stage. One :class:`Run` per spec.
@@ -139,31 +178,30 @@ def rk4_loop(robot, model, specs, duration, h=1e-4, every=1, disturbance_scale=1
     steps = int(round(duration / h))
     t, ref, d, _ = _stage_inputs(robot, steps, h, disturbance_scale)
     laws = _Laws(model, specs)
-    Xs = _start(specs, ref[0], X0)
-    out = [([], [], []) for _ in specs]
+    Y = laws.stack(_start(specs, ref[0], X0))
+    ts, rec_X, rec_u = [], [], []
 
-    def f(Ys, j):
-        u, dz = laws(Ys, ref[j])
-        return [np.concatenate([a, b]) for a, b in zip(_plant(robot, Ys, u, d[j], limit), dz)], u
+    def f(Y, j):
+        u, dz = laws(Y, ref[j])
+        return np.hstack([_plant(robot, Y[:, 0:6], u, d[j], limit), dz]), u
 
-    def record(n, u):
-        for o, X, uk in zip(out, Xs, u):
-            o[0].append(n * h)
-            o[1].append(X.copy())
-            o[2].append(np.array(uk))
-
+    h2, h6 = h / 2, h / 6
     for n in range(steps):
         j = 2 * n
-        k1, u0 = f(Xs, j)
+        k1, u0 = f(Y, j)
         if n % every == 0:
-            record(n, u0)
-        k2, _ = f([X + h / 2 * k for X, k in zip(Xs, k1)], j + 1)
-        k3, _ = f([X + h / 2 * k for X, k in zip(Xs, k2)], j + 1)
-        k4, _ = f([X + h * k for X, k in zip(Xs, k3)], j + 2)
-        Xs = [X + h / 6 * (a + 2 * b + 2 * c + e) for X, a, b, c, e in zip(Xs, k1, k2, k3, k4)]
+            ts.append(n * h)
+            rec_X.append(Y)
+            rec_u.append(u0)
+        k2, _ = f(Y + h2 * k1, j + 1)
+        k3, _ = f(Y + h2 * k2, j + 1)
+        k4, _ = f(Y + h * k3, j + 2)
+        Y = Y + h6 * (k1 + 2 * k2 + 2 * k3 + k4)
     if steps % every == 0:
-        record(steps, laws(Xs, ref[2 * steps])[0])
-    return [Run(np.array(a), np.array(b), np.array(c)) for a, b, c in out]
+        ts.append(steps * h)
+        rec_X.append(Y)
+        rec_u.append(laws(Y, ref[2 * steps])[0])
+    return _runs(laws, np.array(ts), rec_X, rec_u)
 
 
 def zoh_loop(robot, model, specs, duration, h=1e-4, control_rate=1000.0, every=1, disturbance_scale=1.0,
@@ -175,30 +213,30 @@ def zoh_loop(robot, model, specs, duration, h=1e-4, control_rate=1000.0, every=1
     assert steps % n_sub == 0
     t, ref, d, _ = _stage_inputs(robot, steps, h, disturbance_scale)
     laws = _Laws(model, specs)
-    Xs = _start(specs, ref[0], X0)
-    out = [([], [], []) for _ in specs]
-    u = dz = None
+    Y = laws.stack(_start(specs, ref[0], X0))
+    ts, rec_X, rec_u = [], [], []
+    u = z_next = None
+    h2, h6 = h / 2, h / 6
     for n in range(steps + 1):
         if n % n_sub == 0 and n < steps:
-            u, dz = laws(Xs, ref[2 * n])
-            z_next = [X[6:] + n_sub * h * z for X, z in zip(Xs, dz)]
+            u, dz = laws(Y, ref[2 * n])
+            z_next = Y[:, 6:] + n_sub * h * dz
         if n % every == 0:
-            for o, X, uk in zip(out, Xs, u):
-                o[0].append(n * h)
-                o[1].append(X.copy())
-                o[2].append(uk.copy())
+            ts.append(n * h)
+            rec_X.append(Y)
+            rec_u.append(u)
         if n == steps:
             break
         j = 2 * n
-        x6 = [X[0:6] for X in Xs]
+        x6 = Y[:, 0:6]
         k1 = _plant(robot, x6, u, d[j], limit)
-        k2 = _plant(robot, [x + h / 2 * k for x, k in zip(x6, k1)], u, d[j + 1], limit)
-        k3 = _plant(robot, [x + h / 2 * k for x, k in zip(x6, k2)], u, d[j + 1], limit)
-        k4 = _plant(robot, [x + h * k for x, k in zip(x6, k3)], u, d[j + 2], limit)
-        x6 = [x + h / 6 * (a + 2 * b + 2 * c + e) for x, a, b, c, e in zip(x6, k1, k2, k3, k4)]
+        k2 = _plant(robot, x6 + h2 * k1, u, d[j + 1], limit)
+        k3 = _plant(robot, x6 + h2 * k2, u, d[j + 1], limit)
+        k4 = _plant(robot, x6 + h * k3, u, d[j + 2], limit)
+        x6 = x6 + h6 * (k1 + 2 * k2 + 2 * k3 + k4)
         last = (n + 1) % n_sub == 0
-        Xs = [np.concatenate([x, zn if last else X[6:]]) for x, X, zn in zip(x6, Xs, z_next)]
-    return [Run(np.array(a), np.array(b), np.array(c)) for a, b, c in out]
+        Y = np.hstack([x6, z_next if last else Y[:, 6:]])
+    return _runs(laws, np.array(ts), rec_X, rec_u)
 
 
 def adaptive_loop(robot, model, specs, t_eval, rtol=1e-12, atol=1e-12, max_step=1e-3, max_evaluations=200_000,
@@ -211,22 +249,19 @@ def adaptive_loop(robot, model, specs, t_eval, rtol=1e-12, atol=1e-12, max_step=
     laws = _Laws(model, specs)
     ref0 = joint_reference(robot, [t_eval[0]])[0][0]
     Y0 = np.concatenate([initial_state(c, ref0) for c, _ in specs])
+
     def rhs(t, Y):
-        Xs = laws.split(Y)
+        S = laws.stack(laws.split(Y))
         ref = joint_reference(robot, [t])[0][0]
-        u, dz = laws(Xs, ref)
-        dX = _plant(robot, Xs, u, disturbance([t], disturbance_scale)[0])
-        return np.concatenate([np.concatenate([a, b]) for a, b in zip(dX, dz)])
+        u, dz = laws(S, ref)
+        dX = np.hstack([_plant(robot, S[:, 0:6], u, disturbance([t], disturbance_scale)[0]), dz])
+        return np.concatenate(laws.unstack(dX))
 
     sol = solve_ivp_bounded(rhs, (t_eval[0], t_eval[-1]), Y0, method="DOP853", rtol=rtol, atol=atol,
                             max_step=max_step, t_eval=t_eval, max_evaluations=max_evaluations)
-    runs = []
     ref, _ = joint_reference(robot, t_eval)
-    Ys = sol.y.T
-    per = [laws.split(Y) for Y in Ys]
-    for k in range(len(specs)):
-        X = np.array([p[k] for p in per])
-        u = np.array([laws([p[j] for j in range(len(specs))], r)[0][k] for p, r in zip(per, ref)])
-        runs.append(Run(t_eval, X, u))
+    per = [laws.stack(laws.split(Y)) for Y in sol.y.T]
+    u = np.array([laws(S, r)[0] for S, r in zip(per, ref)])
+    runs = _runs(laws, t_eval, per, u)
     adaptive_loop.evaluations = sol.nfev
     return runs
