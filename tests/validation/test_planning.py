@@ -37,11 +37,26 @@ def test_the_optimal_leg_replays_on_the_forward_dynamics_by_an_adaptive_integrat
         return np.concatenate([y[3:], robot.forward_dynamics(y[:3], y[3:], u)])
 
     keep = t <= T1 + 1e-12
-    sol = solve_ivp_bounded(rhs, (0.0, T1), np.concatenate([th[0], dth[0]]), rtol=1e-8, atol=1e-12, max_step=1e-3,
-                            t_eval=t[keep], max_evaluations=40_000)  # measured 8,500
-    err = np.max(np.linalg.norm(robot.fk(sol.y[:3].T) - x[keep], axis=1))
-    within("plan: optimal leg under its torques, DOP853 on forward dynamics, platform deviation", err, 1e-6, "m")
-    # measured 1.1-1.3e-7 m
+    # the torque is smooth between the spline's knots and kinks at them, so the leg is integrated
+    # knot to knot: no step straddles a kink (across them, DOP853 rejected half its steps, took
+    # 8,400 evaluations and its own error, 1e-7 m, hid the plan's; knot to knot 2,700, 3.6e-14 m)
+    edges = np.unique(np.concatenate([cycle.legs[0].t, [T1]]))
+    edges = edges[edges <= T1]
+    seg = np.clip(np.searchsorted(edges, t[keep], side="right") - 1, 0, len(edges) - 2)
+    y, ys, budget = np.concatenate([th[0], dth[0]]), [], 40_000
+    for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        t_seg = t[keep][seg == i]
+        t_in = np.unique(np.concatenate([t_seg, [b]]))
+        sol = solve_ivp_bounded(rhs, (a, b), y, rtol=1e-8, atol=1e-12, max_step=1e-3, t_eval=t_in,
+                                max_evaluations=budget)
+        budget -= sol.nfev
+        ys.append(sol.y[:, np.searchsorted(t_in, t_seg)])
+        y = sol.y[:, -1]
+    y_all = np.hstack(ys)
+    assert y_all.shape[1] == int(np.sum(keep))
+    err = np.max(np.linalg.norm(robot.fk(y_all[:3].T) - x[keep], axis=1))
+    within("plan: optimal leg under its torques, DOP853 on forward dynamics, platform deviation", err,
+           5e-13, "m")  # measured 3.6e-14 m: rounding (the planned angles are cubic between knots)
 
 
 @pytest.mark.parametrize("method", METHODS)
