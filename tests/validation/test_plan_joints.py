@@ -19,7 +19,8 @@ from deltactl import Delta
 from deltactl.cli import main
 from deltactl.planning import make_task, plan_cycle
 from deltactl.planning.output import plan_samples
-from deltactl.planning.task import PLANNING_FRACTION, STANDARD_ACROSS, WORKING_HEIGHT
+from deltactl.planning.task import PLANNING_FRACTION, STANDARD_ACROSS, WORKING_HEIGHT, check_task
+from deltactl.planning.timescale import shortest_duration
 from tests.reference.laws import ModelTerms
 
 
@@ -68,13 +69,20 @@ def test_every_joints_speed_and_jerk_limit_the_time_scaling(limit, value):
     """As for the torque: at 260 degrees joint 3's rate (jerk) is the largest, 1.2 (1.05) times the
     next; every joint keeps the limit and the time equals the path's turned by 240 degrees."""
     kw = {f"{limit}_limit": value}
-    plans = [plan_cycle(make_task("paper", payload=0.5, pick=_task(d)[0], place=_task(d)[1], **kw),
-                        "polynomial") for d in (260.0, 20.0)]
-    _, _, th, dth, ddth, _ = plan_samples(plans[0])
+    tasks = [make_task("paper", payload=0.5, pick=_task(d)[0], place=_task(d)[1], **kw)
+             for d in (260.0, 20.0)]
+    plan = plan_cycle(tasks[0], "polynomial")
+    # the turned path only gives its legs' durations: the planner's own bisection, without the
+    # plan's cycloidal baseline and verification (plan_cycle's polynomial legs are these)
+    robot = Delta(tasks[1].params)
+    path = check_task(robot, tasks[1])
+    turned = [shortest_duration(robot, path, "polynomial", tasks[1].limits, reverse=r)
+              for r in (False, True)]
+    _, _, th, dth, ddth, _ = plan_samples(plan)
     motion = dth if limit == "speed" else np.diff(ddth, axis=0) / 1e-3  # the jerk between samples
     peak = np.max(np.abs(motion), axis=0) / value
     assert np.all(peak <= PLANNING_FRACTION), peak
     # joint 3's binds (its jerk over the 1 ms samples is 4 % below the check's over 0.5 ms)
     assert peak[2] > 0.95 * PLANNING_FRACTION and np.all(peak[:2] < 0.97 * peak[2]), peak
-    np.testing.assert_allclose([leg.duration for leg in plans[0].cycle.legs],
-                               [leg.duration for leg in plans[1].cycle.legs], rtol=2e-5)  # bracket
+    legs = [leg.duration for leg in plan.cycle.legs]
+    np.testing.assert_allclose(legs, turned, rtol=2e-5)  # the bisection's bracket
