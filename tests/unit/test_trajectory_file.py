@@ -302,8 +302,7 @@ def test_a_million_rows_are_read_and_fitted(tmp_path, measured):
     t = np.arange(n) / 1000.0
     x = CIRCLE(t)[0]
     path = tmp_path / "big.csv"
-    rows = np.column_stack([t, x]).ravel().tolist()  # one %-format of the whole text: 35 % less CPU
-    path.write_text("t,x,y,z\n" + ("%r,%r,%r,%r\n" * n) % tuple(rows))  # than a format per row
+    path.write_text("t,x,y,z\n" + "\n".join(map("{!r},{!r},{!r},{!r}".format, t.tolist(), *x.T.tolist())) + "\n")
     start = time.perf_counter()
     traj = CsvTrajectory(path)
     elapsed = time.perf_counter() - start
