@@ -62,8 +62,8 @@ def noisy(t, theta, u, seed, lo=0, hi=None):
 
 @pytest.fixture(scope="module")
 def excitation():
-    return design_excitation(Delta(Params.paper()), max_iter=25, random_trials=1, seed=0)  # the design is
-    # its first start's, whatever the number of random trials (they are only reported)
+    # the design is its first start's whatever the number of random trials (only reported): one
+    return design_excitation(Delta(Params.paper()), max_iter=25, random_trials=1, seed=0)
 
 
 @pytest.fixture(scope="module")
