@@ -85,7 +85,8 @@ class _Laws:
         self.n, self.n_pad = len(specs), _padded(len(specs))
         groups = {}
         for k, (c, g) in enumerate(specs):  # loops with the same controller and gains share one law call
-            key = (c, tuple((name, np.asarray(v, float).tobytes()) for name, v in sorted(g.items())))
+            values = tuple((name, np.asarray(v, float).tobytes()) for name, v in sorted(g.items()))
+            key = (c, values)
             groups.setdefault(key, []).append(k)
         self.groups = [(specs[ks[0]][0], specs[ks[0]][1], _rows_of(ks)) for ks in groups.values()]
 
@@ -103,7 +104,7 @@ class _Laws:
         return [Y[k, :m] for k, m in enumerate(self.sizes)]
 
     def __call__(self, Y, ref):
-        """``(u (L, 3), dz (L, 9))`` for the loops' states ``Y`` (L, 15) and one reference sample."""
+        """``(u (L, 3), dz (L, 9))`` for the loops' states ``Y`` (L, 15) and one reference."""
         n = self.n_pad
         terms = ModelTerms(self.model, _pad(Y[:, 0:3], n), _pad(Y[:, 3:6], n))
         u = np.empty((self.n, 3))

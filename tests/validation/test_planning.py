@@ -55,8 +55,9 @@ def test_the_optimal_leg_replays_on_the_forward_dynamics_by_an_adaptive_integrat
     y_all = np.hstack(ys)
     assert y_all.shape[1] == int(np.sum(keep))
     err = np.max(np.linalg.norm(robot.fk(y_all[:3].T) - x[keep], axis=1))
-    within("plan: optimal leg under its torques, DOP853 on forward dynamics, platform deviation", err,
-           5e-13, "m")  # measured 3.6e-14 m: rounding (the planned angles are cubic between knots)
+    # measured 3.6e-14 m: rounding (the planned angles are cubic between knots)
+    within("plan: optimal leg under its torques, DOP853 on forward dynamics, platform deviation",
+           err, 5e-13, "m")
 
 
 @pytest.mark.parametrize("method", METHODS)
