@@ -64,7 +64,7 @@ test: $(STAMP)
 # Every controller's lockstep loop (default lanes), compiled beside the model for the tests' caches.
 LOCKSTEP_STAMP := build/model/.lockstep
 lockstep: $(LOCKSTEP_STAMP)
-$(LOCKSTEP_STAMP): $(MODEL_STAMP) generated/deltactl_lockstep.c
+$(LOCKSTEP_STAMP): $(MODEL_STAMP) generated/deltactl_lockstep.c deltactl/simulation/lockstep.py tools/prebuild_lockstep.py
 	$(PY) tools/prebuild_lockstep.py build/model --jobs $(JOBS)
 	touch $@
 
