@@ -24,7 +24,7 @@ from deltactl.contract import (
 from .derivatives import ORDER
 from .lockstep import write_lockstep
 from .registry import DOCS
-from .units import assign_units
+from .units import assign_units, write_if_changed
 
 __all__ = ["export", "LIBRARY_NAME"]
 
@@ -173,12 +173,6 @@ def _function_list(funcs):
             f"#define DELTACTL_MODEL_FUNCTIONS(F) \\\n    {names}\n")
 
 
-def _write(path, data):
-    """Write ``data`` unless ``path`` holds it already (an unchanged unit keeps its time: make skips it)."""
-    if not (path.is_file() and path.read_bytes() == data):
-        path.write_bytes(data)
-
-
 def _unit_comment(unit, names):
     """The comment block opening one unit's C file: what it is and the functions it defines."""
     lines = [f"deltactl: compiled Delta robot model, unit {unit} "
@@ -210,7 +204,7 @@ def _write_sources(funcs, out_dir, derivatives=None):
     comment = _header_comment(funcs, work_lines, units) + _derivative_comment(derivatives)
     header = f"{LIBRARY_NAME}.h"
     data = (comment + (tmp / header).read_text() + _function_list(funcs)).encode()
-    _write(out_dir / header, data)
+    write_if_changed(out_dir / header, data)
     files = {header: {"sha256": hashlib.sha256(data).hexdigest()}}
     for ext in ("c", "h"):
         (tmp / f"{LIBRARY_NAME}.{ext}").unlink()
@@ -230,7 +224,7 @@ def _write_sources(funcs, out_dir, derivatives=None):
         # CasADi's uniform calling convention leaves work arguments unused in
         # functions that need no workspace; that is by design, not a defect.
         data = (_unit_comment(unit, names) + _C_PRAGMA + text).encode()
-        _write(out_dir / fname, data)
+        write_if_changed(out_dir / fname, data)
         files[fname] = {"sha256": hashlib.sha256(data).hexdigest(), "functions": names,
                         "n_instructions": sum(int(every[n].n_instructions()) for n in names),
                         "derivatives": is_derivative}

@@ -27,6 +27,7 @@ import casadi as ca
 from deltactl.contract import CONTROLLER_NAMES, state_size
 
 from .lockstep_c import PRELUDE, RUN, SAMPLED
+from .units import write_if_changed
 
 __all__ = ["LOCKSTEP_NAME", "SHARED_INPUTS", "VECTOR_MATH", "lockstep_source", "write_lockstep"]
 
@@ -194,7 +195,7 @@ def write_lockstep(funcs, out_dir, entries):
         follows, its instruction count, the shared inputs and the check values.
     """
     data = lockstep_source(funcs).encode()
-    (out_dir / f"{LOCKSTEP_NAME}.c").write_bytes(data)
+    write_if_changed(out_dir / f"{LOCKSTEP_NAME}.c", data)  # unchanged: make lockstep skips it
     functions = {}
     for name in CONTROLLER_NAMES:
         for of in (f"step_{name}", f"control_{name}"):

@@ -13,7 +13,7 @@ Every unit is a complete C file (CasADi's helpers are ``static`` in each); the o
 ``deltactl_model.h`` declares the functions of all of them.
 """
 
-__all__ = ["RUNTIME_UNITS", "DERIVATIVE_UNITS", "assign_units"]
+__all__ = ["RUNTIME_UNITS", "DERIVATIVE_UNITS", "assign_units", "write_if_changed"]
 
 #: The units every run needs, in build order; a closed-loop function goes by its controller.
 RUNTIME_UNITS = ("robot", "loops_a", "loops_b", "loops_c")
@@ -67,3 +67,9 @@ def assign_units(funcs, derivatives):
         if k + 1 < len(DERIVATIVE_UNITS) and done >= total * (k + 1) / len(DERIVATIVE_UNITS):
             k += 1
     return {u: names for u, names in units.items() if names}
+
+
+def write_if_changed(path, data):
+    """Write ``data`` unless ``path`` holds it already (unchanged: its time, for make)."""
+    if not (path.is_file() and path.read_bytes() == data):
+        path.write_bytes(data)

@@ -242,7 +242,6 @@ def build_library(
         for t in tmps:
             os.unlink(t)
         raise cache_error(out_dir, origin, exc) from None
-    t0 = time.perf_counter()
     if todo and announce:
         ks = [
             k for c, k in zip(c_files, kops or [0] * len(c_files)) if any(c == t for t, _ in todo)
@@ -272,8 +271,4 @@ def build_library(
         for t in tmps:
             if os.path.exists(t):
                 os.unlink(t)
-    build_library.seconds = time.perf_counter() - t0
     return lib
-
-
-build_library.seconds = 0.0  # the last build's wall time (s)

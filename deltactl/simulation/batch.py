@@ -17,6 +17,7 @@ import types
 
 import numpy as np
 
+from deltactl.contract import paper_disturbance
 from deltactl.control.controllers import make_controller
 from deltactl.errors import InvalidInput, InvalidType
 from deltactl.model.params import Params
@@ -33,6 +34,7 @@ from deltactl.simulation.runner import (
     _inputs,
     _min_mass_eig,
     _options,
+    checkpoints,
 )
 
 __all__ = ["simulate_many", "run_many", "Run", "lockstep_covers", "LOCKSTEP_SENSING"]
@@ -63,11 +65,11 @@ class Run:
 class _MetricsSink:
     """A sink keeping only the metrics (memory of one chunk): results without trajectories."""
 
-    def __init__(self, limit=np.inf):
-        self.acc = MetricsAccumulator(limit)
+    def __init__(self, limit=np.inf, checkpoints=()):
+        self.acc = MetricsAccumulator(limit, checkpoints)
 
     def add(self, t, theta, dtheta, theta_d, x, x_d, u, u_cmd):
-        self.acc.add(theta, theta_d, x, x_d, u, u_cmd)
+        self.acc.add(theta, theta_d, x, x_d, u, u_cmd, t=t)
 
     def finish(self, wall, complete, diverged_at, message, options):
         e1, e3 = np.empty(0), np.empty((0, 3))
@@ -106,7 +108,7 @@ def _lane(horizon, ctrl, run, trajectories):
     ref0 = horizon.reference_at_start()
     X0 = np.concatenate([ref0[0:6], ctrl.initial_state(run.model_params)])
     limit = run.params.torque_limit
-    sink = Collector(limit) if trajectories else _MetricsSink(limit)
+    sink = (Collector if trajectories else _MetricsSink)(limit, checkpoints(horizon))
     if horizon.mode != "sampled":
         return _Lane(ctrl, run, func, scale, inputs, X0, sink)
     eng = make_engine(horizon.robot.library, ctrl.name, horizon, "compiled", inputs.sensing)
@@ -202,11 +204,9 @@ def _disturbances(horizon, chunk, group, B):
     d = np.empty((len(chunk.t), 3, B))
     scaled = [lane for lane, g in enumerate(group) if g.func is None]
     if scaled:
-        t20 = 20 * chunk.t
-        sin, cos = np.sin(t20), np.cos(t20)
         scales = np.array([group[lane].scale for lane in scaled], float)
-        d[:, 0, scaled] = d[:, 2, scaled] = scales * sin[:, None]
-        d[:, 1, scaled] = scales * cos[:, None]
+        for k, dk in enumerate(paper_disturbance(chunk.t[:, None], scales)):  # (steps, lanes) each
+            d[:, k, scaled] = dk
     for lane, g in enumerate(group):
         if g.func is not None:
             d[:, :, lane] = horizon.disturbance_at(chunk, g.func, g.scale).T

@@ -11,6 +11,7 @@ used only if, with that table, its sin and cos equal the scalar libm's on every 
 
 import ctypes
 import ctypes.util
+import functools
 import math
 import struct
 from pathlib import Path
@@ -38,6 +39,7 @@ def _libm_path():
     return None
 
 
+@functools.cache  # the libm a process has mapped does not change: read and searched once
 def libm_table():
     """glibc's sin/cos table (440 doubles: per row k sin, its tail, cos, its tail), or None.
 
@@ -65,6 +67,7 @@ def libm_table():
             if (np.array_equal(rows[0], [0.0, 0.0, 1.0, 0.0])
                     and np.array_equal(rows[_FIRST:, 0], [math.sin(i / 128) for i in k])
                     and np.array_equal(rows[_FIRST:, 2], [math.cos(i / 128) for i in k])):
+                tab.flags.writeable = False  # shared by every build of the process
                 return tab
         pos = data.find(key, pos + 1)
     return None

@@ -153,3 +153,20 @@ def test_simulate_writes_them_in_metrics_json(tmp_path, capsys):
     res = simulate("ctc", duration=0.8, trajectory=CsvTrajectory(csv), params=Params.paper())
     assert m["place_error_m"] == pytest.approx(res.metrics["place_error_m"], rel=1e-9)
     assert m["pick_error_m"] == pytest.approx(res.metrics["pick_error_m"], rel=1e-9)
+
+
+def test_lockstep_runs_report_the_plans_arrivals_as_simulate_does(tmp_path):
+    """simulate_many's lockstep lanes carry the checkpoints of a plan's trajectory (with and
+    without trajectories kept) and give simulate's place and pick errors."""
+    from deltactl import simulate_many
+
+    csv, _, _ = _known_plan(tmp_path / "plan")
+    traj = CsvTrajectory(csv)
+    one = simulate("ctc", duration=0.8, mismatch=1.3, trajectory=traj).metrics
+    for keep in (False, True):
+        lanes = simulate_many("ctc", duration=0.8, mismatch=[1.3, 1.3], trajectory=traj,
+                              trajectories=keep)
+        for r in lanes:
+            assert r.options["engine"] == "lockstep"
+            for key in ("place_error_m", "pick_error_m"):
+                assert r.metrics[key] == pytest.approx(one[key], rel=1e-12)
