@@ -1,12 +1,14 @@
-"""The exact vector sin and cos of the lockstep loops: glibc's table, and the proof before use.
+"""The exact vector math of the lockstep loops: glibc's tables, and the proof before use.
 
-A lockstep build with ``DELTACTL_XMATH`` computes sin and cos four lanes at a time with the
-arithmetic of glibc's ``__sin_fma`` / ``__cos_fma`` (``derive/lockstep_c.py``), so its lanes stay
-bit for bit the scalar C's.  That needs glibc's own table of ``sin(k/128)``, ``cos(k/128)`` and
-their tails (440 doubles, not exported): it is read from the system libm this process runs,
-found by its rows (``sin(k/128)`` and ``cos(k/128)`` as the scalar libm gives them).  A build is
-used only if, with that table, its sin and cos equal the scalar libm's on every one of
-:func:`check_arguments`; otherwise the lockstep takes the scalar libm per lane.
+A lockstep build with ``DELTACTL_XMATH`` computes sin, cos, tanh and atan2 four lanes at a time
+with the arithmetic of glibc's ``__sin_fma`` / ``__cos_fma``, its ``tanh`` on ``__expm1_fma`` and
+its ``__ieee754_atan2_fma`` (``derive/lockstep_c.py``), so its lanes stay bit for bit the scalar
+C's.  That needs two of glibc's tables, not exported, read from the system libm this process
+runs: ``sin(k/128)``, ``cos(k/128)`` and their tails (440 doubles, found by its rows as the
+scalar libm gives them) and atan's 241 expansion points (found by ``x0`` and ``atan(x0)``).  A
+build is used only if, with those tables, its functions equal the scalar libm's on every one of
+:func:`check_arguments` and :func:`check_pairs`; otherwise the lockstep takes the scalar libm
+per lane.
 """
 
 import ctypes
@@ -18,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["libm_table", "check_arguments", "verify_exact_math"]
+__all__ = ["libm_table", "atan_table", "check_arguments", "check_pairs", "verify_exact_math"]
 
 _ROWS, _FIRST = 110, 17  # rows of the table; from row 17 (0.133 rad) sin(k/128) is its head
 
@@ -73,23 +75,90 @@ def libm_table():
     return None
 
 
-def check_arguments(n=1 << 17, seed=0):
-    """Arguments (rad) a build's sin and cos must match the scalar libm's on, a multiple of 4.
+@functools.cache
+def atan_table():
+    """glibc's atan table (241 rows of 7 doubles: x0 near (i + 16) / 256, atan x0, ...), or None.
 
-    Uniform over [-3.2, 3.2] (the workspace's angles, the table's and the reduction's ranges),
-    every branch point of glibc's code (2^-27, 2^-26, 0.126, 0.855469, 2.426265) and its
+    Found in the system libm by its first two columns: ``x0`` within 1/512 of ``(i + 16) / 256``
+    and ``atan(x0)`` as the scalar libm gives it, on every row.
+
+    Returns
+    -------
+    ndarray or None
+    """
+    path = _libm_path()
+    if path is None:
+        return None
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return None
+    rows = np.arange(241)
+    for offset in range(8):
+        a = np.frombuffer(data, "<f8", (len(data) - offset) // 8, offset)
+        with np.errstate(invalid="ignore"):
+            first = np.flatnonzero((a >= 15.5 / 256) & (a < 16.5 / 256))
+        for c in first[first + 241 * 7 <= len(a)]:
+            tab = a[c:c + 241 * 7].reshape(241, 7)
+            if (np.all((tab[:, 0] >= (rows + 15.5) / 256) & (tab[:, 0] < (rows + 16.5) / 256))
+                    and all(math.atan(x0) == t1 for x0, t1 in tab[:, :2])):
+                tab = tab.ravel().astype(float)
+                tab.flags.writeable = False
+                return tab
+    return None
+
+
+def check_arguments(n=1 << 17, seed=0):
+    """Arguments a build's sin, cos and tanh must match the scalar libm's on, a multiple of 4.
+
+    ``n`` uniform over [-3.2, 3.2] (rad: the workspace's angles, the table's range and the
+    first reduction's), ``n / 2`` over [-40, 40] and log-uniform up to 2^27 of either sign
+    (the reduction by multiples of pi/2), ``n / 2`` log-uniform in magnitude over
+    [2^-60, 2^6] of either sign (tanh's: the friction's ``dtheta / v_s``), every branch point
+    of glibc's code (sin and cos: 2^-27, 2^-26, 0.126, 0.855469, 2.426265, 105414350; tanh:
+    2^-55, 0.5 ln 2 / 2, 1.5 ln 2 / 2, 1, 22, the ``k`` of expm1 turning 20 and 57) and its
     neighbours, signed zeros, infinities and NaN.
     """
     rng = np.random.default_rng(seed)
-    edges = np.array([2.0 ** -27, 2.0 ** -26, 0.126, 0.855469, 2.426265, 1.0 / 128, math.pi / 2])
-    near = np.concatenate([np.nextafter(edges, 0), edges, np.nextafter(edges, 4)])
+    ln2 = math.log(2)
+    edges = np.array([2.0 ** -27, 2.0 ** -26, 0.126, 0.855469, 2.426265, 1.0 / 128, math.pi / 2,
+                      math.pi, 1.5 * math.pi, 105414350.0,
+                      2.0 ** -55, 0.25 * ln2, 0.75 * ln2, 1.0, 22.0, 9.75 * ln2, 19.75 * ln2,
+                      28.25 * ln2])
+    near = np.concatenate([np.nextafter(edges, 0), edges, np.nextafter(edges, 64)])
     special = [0.0, -0.0, math.inf, -math.inf, math.nan, 1e-300, 5e-324]
-    x = np.concatenate([rng.uniform(-3.2, 3.2, n), near, -near, special])
+    wide = np.exp2(rng.uniform(-60, 6, n // 2)) * rng.choice([-1.0, 1.0], n // 2)
+    far = np.concatenate([rng.uniform(-40, 40, n // 4), np.exp2(rng.uniform(1, 27, n // 4))])
+    x = np.concatenate([rng.uniform(-3.2, 3.2, n), wide, far, -far, near, -near, special])
     return np.concatenate([x, np.zeros(-len(x) % 4)])
 
 
+def check_pairs(n=1 << 17, seed=0):
+    """``(y, x)`` pairs a build's atan2 must match the scalar libm's on, each a multiple of 4 long.
+
+    ``n`` points at uniform angles and log-uniform radii over [2^-12, 2^12] (every quadrant
+    and both of glibc's branches, |y| < |x| and not, the polynomial below u = 1/16 and the
+    table above), ``n / 4`` uniform in the square [-1, 1]^2 (the rod directions), the
+    diagonals |y| = |x|, ``u`` at the table's row edges, and the special pairs: zeros of
+    either sign, infinities, NaN, ratios beyond 2^+-57 and magnitudes beyond 2^+-500.
+    """
+    rng = np.random.default_rng(seed)
+    r, a = np.exp2(rng.uniform(-12, 12, n)), rng.uniform(-math.pi, math.pi, n)
+    sq = rng.uniform(-1, 1, (2, n // 4))
+    d = rng.uniform(-2, 2, n // 16)
+    edges = (np.arange(16, 258) - 0.5) / 256
+    ue = np.concatenate([np.nextafter(edges, 0), edges, np.nextafter(edges, 2)])
+    s = [0.0, -0.0, 1.0, -1.0, math.inf, -math.inf, math.nan, 2.0 ** -60, 2.0 ** 60, 2.0 ** -510,
+         2.0 ** 510, 5e-324]
+    sy, sx = (np.array(v, float).ravel() for v in np.meshgrid(s, s))
+    y = np.concatenate([r * np.sin(a), sq[0], d, -d, ue, -ue, sy])
+    x = np.concatenate([r * np.cos(a), sq[1], d, d, np.ones_like(ue), -np.ones_like(ue), sx])
+    pad = np.ones(-len(x) % 4)
+    return np.concatenate([y, pad]), np.concatenate([x, pad])
+
+
 def verify_exact_math(lib, n=1 << 17):
-    """Set ``lib``'s table and check its sin and cos on :func:`check_arguments`; whether it may run.
+    """Set ``lib``'s tables and check it on :func:`check_arguments` and :func:`check_pairs`.
 
     Parameters
     ----------
@@ -101,15 +170,20 @@ def verify_exact_math(lib, n=1 << 17):
     Returns
     -------
     bool
-        True when the table was found and every argument gives the scalar libm's bits.
+        True (the build may run) when both tables were found and every argument gives the
+        scalar libm's bits.
     """
-    tab = libm_table()
-    if tab is None:
+    tab, atan = libm_table(), atan_table()
+    if tab is None or atan is None:
         return False
-    tab = np.ascontiguousarray(tab)
-    lib.lockstep_xmath_table(tab.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+    tab, atan = np.ascontiguousarray(tab), np.ascontiguousarray(atan)
+    lib.lockstep_xmath_table(_ptr(tab), _ptr(atan))
     x = np.ascontiguousarray(check_arguments(n))
-    lib.lockstep_xmath_check.restype = ctypes.c_long
-    ptr = x.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-    bad = lib.lockstep_xmath_check(ctypes.c_long(len(x)), ptr)
-    return bad == 0
+    lib.lockstep_xmath_check.restype = lib.lockstep_xmath_check2.restype = ctypes.c_long
+    y, x2 = (np.ascontiguousarray(v) for v in check_pairs(n))
+    return (lib.lockstep_xmath_check(ctypes.c_long(len(x)), _ptr(x)) == 0
+            and lib.lockstep_xmath_check2(ctypes.c_long(len(y)), _ptr(y), _ptr(x2)) == 0)
+
+
+def _ptr(a):
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))

@@ -252,26 +252,37 @@ def test_sampled_sweep_rows_are_the_scalar_engines():
             [b[j] for j in range(first, len(b) - 2) if j != wall], rel=1e-14, abs=0)
 
 
-def test_exact_vector_sin_cos_are_the_scalar_libms_bit_for_bit():
-    """The exact lanes' vector sin and cos (glibc's __sin_fma / __cos_fma arithmetic, four lanes a
-    call) against the scalar libm on 2^21 arguments over [-3.2, 3.2], every branch point, the
-    signed zeros, infinities and NaN: not one bit differs (else the build is not used at all)."""
+def test_exact_vector_math_is_the_scalar_libms_bit_for_bit():
+    """The exact lanes' vector sin, cos (alone and as one sincos), tanh and atan2 (glibc's
+    __sin_fma / __cos_fma, tanh on __expm1_fma and __ieee754_atan2_fma arithmetic, four lanes a
+    call) against the scalar libm: 2^21 arguments over [-3.2, 3.2], 2^20 over [-40, 40] and up to
+    2^27, 2^20 log-uniform over [2^-60, 2^6] for tanh, every branch point, the signed zeros,
+    infinities and NaN; 2^21 atan2 pairs over every quadrant and branch, the table's row edges
+    and the special pairs.  Not one bit differs (else the build is not used at all)."""
     import ctypes
 
     from deltactl.model.library import load_library
-    from deltactl.simulation.exact_math import check_arguments, libm_table
-    from deltactl.simulation.lockstep import lockstep_loop
+    from deltactl.simulation.exact_math import atan_table, check_arguments, check_pairs, libm_table
+    from deltactl.simulation.lockstep import _cpu_flags, lockstep_loop
 
+    if not {"avx2", "fma"} <= _cpu_flags() or libm_table() is None or atan_table() is None:
+        pytest.skip("no AVX2 and FMA, or no glibc tables here: the exact lanes call the scalar libm")
     loop = lockstep_loop(load_library(), "nnsmc")
-    if not loop.exact_math:
-        pytest.skip("no AVX2 and FMA, or no glibc table here: the exact lanes call the scalar libm")
+    assert loop.exact_math  # the build passed its own check before use (else it fell back)
     tab = libm_table().reshape(-1, 4)
     k = np.arange(17, len(tab))
     assert np.array_equal(tab[17:, 0], np.sin(k / 128))
     assert np.array_equal(tab[17:, 2], np.cos(k / 128))
+    atan = atan_table().reshape(241, 7)
+    assert np.array_equal(atan[:, 1], np.arctan(atan[:, 0]))
+    ptr = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))  # noqa: E731
     x = np.ascontiguousarray(check_arguments(1 << 21, seed=7))
     fn = loop._lib.lockstep_xmath_check
     fn.restype = ctypes.c_long
-    assert fn(ctypes.c_long(len(x)), x.ctypes.data_as(ctypes.POINTER(ctypes.c_double))) == 0
+    assert fn(ctypes.c_long(len(x)), ptr(x)) == 0
     wide = np.ascontiguousarray(np.random.default_rng(8).uniform(-1e4, 1e4, 1 << 16))
-    assert fn(ctypes.c_long(len(wide)), wide.ctypes.data_as(ctypes.POINTER(ctypes.c_double))) == 0
+    assert fn(ctypes.c_long(len(wide)), ptr(wide)) == 0
+    y, x = (np.ascontiguousarray(v) for v in check_pairs(1 << 21, seed=9))
+    fn2 = loop._lib.lockstep_xmath_check2
+    fn2.restype = ctypes.c_long
+    assert fn2(ctypes.c_long(len(y)), ptr(y), ptr(x)) == 0
