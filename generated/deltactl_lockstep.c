@@ -68,14 +68,16 @@ typedef double v4 __attribute__((vector_size(32)));
         a = _ZGVdN4v_##NAME(a); memcpy((double *)&x + l, &a, 32); } \
     } else { for (int l = 0; l < B; ++l) x[l] = NAME(x[l]); } \
     return x; }
-/* DELTACTL_XMATH (AVX2 and FMA, B a multiple of 4): sin, cos, tanh and atan2 4 lanes at a time,
- * bit for bit glibc's __sin_fma, __cos_fma, tanh on __expm1_fma and __ieee754_atan2_fma (the
- * variants its ifunc takes on such a CPU): the arithmetic of s_sin.c for |x| < 105414350, of
- * s_tanh.c / s_expm1.c and of e_atan2.c, their fused multiply-adds where that binary has them,
- * written out; each lane beyond (and inf, NaN) calls the scalar libm.  The tables (sin and cos
- * of k/128 with their tails; atan's expansion points) are the system libm's own, set by
- * lockstep_xmath_table before any call; the runtime checks lockstep_xmath_check and
- * lockstep_xmath_check2 against the scalar libm before it uses a build. */
+/* DELTACTL_XMATH (AVX2 and FMA, B a multiple of 4): sin, cos, tanh, exp, asin and atan2 4 lanes
+ * at a time, bit for bit glibc's __sin_fma, __cos_fma, tanh on __expm1_fma, __exp_fma,
+ * __ieee754_asin_fma and __ieee754_atan2_fma (the variants its ifunc takes on such a CPU): the
+ * arithmetic of s_sin.c for |x| < 105414350, of s_tanh.c / s_expm1.c, e_exp.c, e_asin.c for
+ * |x| < 0.5 and e_atan2.c, their fused multiply-adds where that binary has them, written out;
+ * each lane beyond (and inf, NaN) calls the scalar libm.  The tables (sin and cos of k/128
+ * with their tails; atan's and asin's expansion points; exp's constants and 2^(k/128)) are the
+ * system libm's own, set by lockstep_xmath_table before any call; the runtime checks
+ * lockstep_xmath_check and lockstep_xmath_check2 against the scalar libm before it uses a
+ * build. */
 #ifndef DELTACTL_XMATH
 #define DELTACTL_XMATH 0
 #endif
@@ -252,6 +254,58 @@ static inline v4 xm_tanh(v4 x) {
   XM_SCALAR((ix < 0x3c800000) | (ix >= 0x7ff00000), z, tanh, x);
   return z;
 }
+/* exp: the arithmetic of glibc's __exp_fma (e_exp.c, the table-driven exp of 2.28 on),
+ * its fused multiply-adds where that binary has them: x = k ln2 / 128 + r (k = round(x 128 /
+ * ln2) by the shift), 2^(k/128) from the table's entry k mod 128 with its tail, a degree-5
+ * polynomial in r.  Its data (the constants and the 128 entries, 270 doubles) is the system
+ * libm's own, set by lockstep_xmath_table.  |x| below 2^-54 or from 512, inf, NaN: the scalar
+ * libm. */
+static double xm_expd[14 + 256] __attribute__((aligned(32)));
+static inline v4 xm_exp(v4 x) {
+  x4l top = ((x4l)x >> 52) & 0x7ff, odd = (top < 0x3c9) | (top > 0x407);
+  const double *E = xm_expd, *T = xm_expd + 14;
+  v4 xs = xsel(odd, xb(1.0), x), kd = XF(xs, xb(E[0]), xb(E[7]));
+  x4l ki = (x4l)kd, idx = (ki & 0x7f) * 2;
+  kd = kd - xb(E[7]);
+  v4 r = XF(kd, xb(E[2]), XF(kd, xb(E[1]), xs));
+  v4 tail = {T[idx[0]], T[idx[1]], T[idx[2]], T[idx[3]]};
+  v4 hi = {T[idx[0] + 1], T[idx[1] + 1], T[idx[2] + 1], T[idx[3] + 1]};
+  v4 scale = (v4)((x4l)hi + (x4l)((x4u)ki << 45)), r2 = r * r;
+  v4 tmp = XF(r2 * r2, XF(r, xb(E[6]), xb(E[5])), XF(XF(r, xb(E[4]), xb(E[3])), r2, r + tail));
+  v4 z = XF(scale, tmp, scale);
+  XM_SCALAR(odd, z, exp, x);
+  return z;
+}
+/* asin: the arithmetic of glibc's __ieee754_asin_fma (e_asin.c, IBM's, without its former slow
+ * paths), its fused multiply-adds where that binary has them: x below 2^-26; an odd polynomial
+ * below 0.125; below 0.5 the expansion about the nearest of its points x0 (rows of 11: x0, the
+ * Taylor coefficients, asin x0; 32 rows below 0.25, 64 above), the system libm's own, set by
+ * lockstep_xmath_table.  From 0.5, inf and NaN: the scalar libm. */
+static double xm_asn[96 * 11] __attribute__((aligned(32)));
+static const double xs_f1 = 0x1.55555555554f9p-3, xs_f2 = 0x1.333333336127dp-4;
+static const double xs_f3 = 0x1.6db6dae42c0e4p-5, xs_f4 = 0x1.f1c7e04f4ad99p-6;
+static const double xs_f5 = 0x1.6e442c822d419p-6, xs_f6 = 0x1.292d80f453c72p-6;
+static inline v4 xs_column(x4l n, int col) {
+  return (v4){xm_asn[n[0] + col], xm_asn[n[1] + col], xm_asn[n[2] + col], xm_asn[n[3] + col]};
+}
+static inline v4 xm_asin(v4 x) {
+  x4l m = (x4l)x >> 32, k = m & 0x7fffffff, odd = k >= 0x3fe00000, small = k < 0x3fc00000;
+  v4 x2 = x * x;
+  v4 H = XF(XF(XF(XF(XF(xb(xs_f6), x2, xb(xs_f5)), x2, xb(xs_f4)), x2, xb(xs_f3)), x2, xb(xs_f2)),
+            x2, xb(xs_f1));
+  v4 r = XF(H, x * x2, x);
+  x4l lo = k < 0x3fd00000;
+  x4l n = (lo & (11 * ((k >> 15) & 0x1f))) | (~lo & (11 * ((k >> 14) & 0x3f) + 352));
+  n &= ~(small | odd);
+  v4 ax = xabs(x), xx = ax - xs_column(n, 0);
+  v4 h = XF(xx, XF(xx, XF(xx, XF(xx, xs_column(n, 6), xs_column(n, 5)), xs_column(n, 4)),
+                   xs_column(n, 3)), xs_column(n, 2));
+  v4 t = XF(xx, xs_column(n, 1), XF(xx * xx, h, xs_column(n, 7))) + xs_column(n, 8);
+  t = xsel(m > 0, t, -t);
+  r = xsel(k < 0x3e500000, x, xsel(small, r, t));
+  XM_SCALAR(odd, r, asin, x);
+  return r;
+}
 /* atan2(y, x): the arithmetic of glibc's __ieee754_atan2_fma (e_atan2.c, IBM's, without its
  * former slow paths), its fused multiply-adds where that binary has them.  u = min/max of |x|,
  * |y| with its tail du; below 1/16 an odd polynomial in u; else row i = round(256 u) - 16 of its
@@ -306,25 +360,33 @@ static inline v4 xm_atan2(v4 y, v4 x) {
 #define DL_XM2(NAME) \
   for (int l = 0; l < B; l += 4) { v4 a, b; memcpy(&a, (double *)&x + l, 32); \
     memcpy(&b, (double *)&y + l, 32); a = xm_##NAME(a, b); memcpy((double *)&x + l, &a, 32); }
-/* The system libm's tables, before any call: sin and cos (440 doubles), atan (241 x 7). */
-void lockstep_xmath_table(const double *tab, const double *atan_tab) {
+/* The system libm's tables, before any call: sin and cos (440 doubles), atan (241 x 7), exp
+ * (270), asin (96 x 11). */
+void lockstep_xmath_table(const double *tab, const double *atan_tab, const double *exp_data,
+                          const double *asin_tab) {
   memcpy(xm_tab, tab, sizeof xm_tab);
   memcpy(xm_cij, atan_tab, sizeof xm_cij);
+  memcpy(xm_expd, exp_data, sizeof xm_expd);
+  memcpy(xm_asn, asin_tab, sizeof xm_asn);
 }
-/* How many of x[0..n) (n a multiple of 4) give a sin, cos or tanh other than the scalar libm's. */
+/* How many of x[0..n) (n a multiple of 4) give a sin, cos, tanh, exp or asin other than libm's. */
 long lockstep_xmath_check(long n, const double *x) {
   long bad = 0;
   for (long i = 0; i + 4 <= n; i += 4) {
-    v4 a, s, c, t, s2, c2;
+    v4 a, s, c, t, e, as, s2, c2;
     memcpy(&a, x + i, 32);
     s = xm_sin(a);
     c = xm_cos(a);
     t = xm_tanh(a);
+    e = xm_exp(a);
+    as = xm_asin(a);
     xm_trig(a, &s2, &c2, 3);
     for (int l = 0; l < 4; ++l) {
-      double ws = sin(x[i + l]), wc = cos(x[i + l]), wt = tanh(x[i + l]);
+      double ws = sin(x[i + l]), wc = cos(x[i + l]), wt = tanh(x[i + l]), we = exp(x[i + l]);
+      double wa = asin(x[i + l]);
       bad += memcmp(&ws, &s[l], 8) != 0 || memcmp(&wc, &c[l], 8) != 0 || memcmp(&wt, &t[l], 8) != 0
-             || memcmp(&ws, &s2[l], 8) != 0 || memcmp(&wc, &c2[l], 8) != 0;
+             || memcmp(&ws, &s2[l], 8) != 0 || memcmp(&wc, &c2[l], 8) != 0
+             || memcmp(&we, &e[l], 8) != 0 || memcmp(&wa, &as[l], 8) != 0;
     }
   }
   return bad;
@@ -369,10 +431,10 @@ long lockstep_xmath_check2(long n, const double *y, const double *x) {
     return x; }
 DL_MATH1X(sin, DL_VM_SIN)
 DL_MATH1X(cos, DL_VM_COS)
-DL_MATH1(exp, DL_VM_EXP)
+DL_MATH1X(exp, DL_VM_EXP)
 DL_MATH1X(tanh, DL_VM_TANH)
 DL_MATH1(atan, DL_VM_ATAN)
-DL_MATH1(asin, DL_VM_ASIN)
+DL_MATH1X(asin, DL_VM_ASIN)
 DL_MATH2(atan2, DL_VM_ATAN2)
 static inline void v_sincos(vd x, vd *s, vd *c) {
 #if DELTACTL_XMATH

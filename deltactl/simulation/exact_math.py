@@ -1,14 +1,15 @@
 """The exact vector math of the lockstep loops: glibc's tables, and the proof before use.
 
-A lockstep build with ``DELTACTL_XMATH`` computes sin, cos, tanh and atan2 four lanes at a time
-with the arithmetic of glibc's ``__sin_fma`` / ``__cos_fma``, its ``tanh`` on ``__expm1_fma`` and
-its ``__ieee754_atan2_fma`` (``derive/lockstep_c.py``), so its lanes stay bit for bit the scalar
-C's.  That needs two of glibc's tables, not exported, read from the system libm this process
-runs: ``sin(k/128)``, ``cos(k/128)`` and their tails (440 doubles, found by its rows as the
-scalar libm gives them) and atan's 241 expansion points (found by ``x0`` and ``atan(x0)``).  A
-build is used only if, with those tables, its functions equal the scalar libm's on every one of
-:func:`check_arguments` and :func:`check_pairs`; otherwise the lockstep takes the scalar libm
-per lane.
+A lockstep build with ``DELTACTL_XMATH`` computes sin, cos, tanh, exp, asin and atan2 four lanes
+at a time with the arithmetic of glibc's ``__sin_fma`` / ``__cos_fma``, its ``tanh`` on
+``__expm1_fma``, its ``__exp_fma``, ``__ieee754_asin_fma`` and ``__ieee754_atan2_fma``
+(``derive/lockstep_c.py``), so its lanes stay bit for bit the scalar C's.  That needs four of
+glibc's tables, not exported, read from the system libm this process runs: ``sin(k/128)``,
+``cos(k/128)`` and their tails (440 doubles, found by its rows as the scalar libm gives them),
+atan's 241 expansion points (found by ``x0`` and ``atan(x0)``), exp's data (found by
+``128 / ln 2``) and asin's rows below 1/2 (found by their grid).  A build is used only if, with
+those tables, its functions equal the scalar libm's on every one of :func:`check_arguments` and
+:func:`check_pairs`; otherwise the lockstep takes the scalar libm per lane.
 """
 
 import ctypes
@@ -20,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["libm_table", "atan_table", "check_arguments", "check_pairs", "verify_exact_math"]
+__all__ = ["libm_table", "atan_table", "exp_data", "asin_table", "check_arguments", "check_pairs",
+           "verify_exact_math"]
 
 _ROWS, _FIRST = 110, 17  # rows of the table; from row 17 (0.133 rad) sin(k/128) is its head
 
@@ -108,28 +110,96 @@ def atan_table():
     return None
 
 
+@functools.cache
+def exp_data():
+    """glibc's exp data (270 doubles: 128 / ln 2, -ln 2 / 128 in two parts, the polynomial, the
+    shift, exp2's constants, then per entry k < 128 the tail and the bits of 2^(k/128) less
+    k << 45), or None.
+
+    Found in the system libm by its first entry, ``128 / ln 2``, and checked: the shift
+    ``1.5 * 2^52`` and every entry within an ulp of ``2^(k/128)``.
+    """
+    path = _libm_path()
+    if path is None:
+        return None
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return None
+    k = np.arange(128)
+    pos = data.find(struct.pack("<d", 128 / math.log(2)))
+    while pos >= 0:
+        if pos + 270 * 8 <= len(data):
+            e = np.frombuffer(data, "<f8", 270, pos)
+            bits = e[14:].view("<u8")[1::2] + (k.astype(np.uint64) << np.uint64(45))
+            near = np.allclose(bits.view("<f8"), np.exp2(k / 128), rtol=3e-16)
+            if e[7] == 1.5 * 2.0 ** 52 and near:
+                e = e.astype(float)
+                e.flags.writeable = False
+                return e
+        pos = data.find(struct.pack("<d", 128 / math.log(2)), pos + 1)
+    return None
+
+
+@functools.cache
+def asin_table():
+    """glibc's asin table below 0.5 (96 rows of 11 doubles: x0, the Taylor coefficients about it,
+    asin x0), or None.
+
+    Found in the system libm by its grid, exact in binary: x0 = 1/8 + (i + 1/2)/256 for the
+    32 rows below 1/4, 1/4 + (i + 1/2)/256 for the 64 above, with ``1 / sqrt(1 - x0^2)`` and
+    ``asin(x0)`` in the second and last columns.
+    """
+    path = _libm_path()
+    if path is None:
+        return None
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return None
+    i = np.arange(96)
+    grid = np.where(i < 32, 0.125 + (i + 0.5) / 256, 0.25 + (i - 32 + 0.5) / 256)
+    key = struct.pack("<d", grid[0])
+    pos = data.find(key)
+    while pos >= 0:
+        if pos + 96 * 11 * 8 <= len(data):
+            rows = np.frombuffer(data, "<f8", 96 * 11, pos).reshape(96, 11)
+            if (np.array_equal(rows[:, 0], grid)
+                    and np.allclose(rows[:, 1], 1 / np.sqrt(1 - grid ** 2), rtol=1e-15)
+                    and np.allclose(rows[:, 8], np.arcsin(grid), rtol=3e-16)):
+                tab = rows.ravel().astype(float)
+                tab.flags.writeable = False
+                return tab
+        pos = data.find(key, pos + 1)
+    return None
+
+
 def check_arguments(n=1 << 17, seed=0):
-    """Arguments a build's sin, cos and tanh must match the scalar libm's on, a multiple of 4.
+    """Arguments a build's sin, cos, tanh, exp and asin must match the scalar libm's on.
 
     ``n`` uniform over [-3.2, 3.2] (rad: the workspace's angles, the table's range and the
-    first reduction's), ``n / 2`` over [-40, 40] and log-uniform up to 2^27 of either sign
-    (the reduction by multiples of pi/2), ``n / 2`` log-uniform in magnitude over
-    [2^-60, 2^6] of either sign (tanh's: the friction's ``dtheta / v_s``), every branch point
-    of glibc's code (sin and cos: 2^-27, 2^-26, 0.126, 0.855469, 2.426265, 105414350; tanh:
-    2^-55, 0.5 ln 2 / 2, 1.5 ln 2 / 2, 1, 22, the ``k`` of expm1 turning 20 and 57) and its
-    neighbours, signed zeros, infinities and NaN.
+    first reduction's), ``n / 2`` over [-1, 1] (asin's), ``n / 2`` over [-40, 40] and
+    log-uniform up to 2^27 of either sign (the reduction by multiples of pi/2), ``n / 2``
+    log-uniform in magnitude over [2^-60, 2^10] of either sign (tanh's, the friction's
+    ``dtheta / v_s``, and exp's), every branch point of glibc's code (sin and cos: 2^-27,
+    2^-26, 0.126, 0.855469, 2.426265, 105414350; tanh: 2^-55, 0.5 ln 2 / 2, 1.5 ln 2 / 2, 1, 22,
+    the ``k`` of expm1 turning 20 and 57; exp: 2^-54, 512, 709.78, -708.4, -745.1; asin: 1/8,
+    1/4, 1/2 and the tables' row edges) and its neighbours, signed zeros, infinities and NaN;
+    padded to a multiple of 4.
     """
     rng = np.random.default_rng(seed)
     ln2 = math.log(2)
     edges = np.array([2.0 ** -27, 2.0 ** -26, 0.126, 0.855469, 2.426265, 1.0 / 128, math.pi / 2,
                       math.pi, 1.5 * math.pi, 105414350.0,
                       2.0 ** -55, 0.25 * ln2, 0.75 * ln2, 1.0, 22.0, 9.75 * ln2, 19.75 * ln2,
-                      28.25 * ln2])
+                      28.25 * ln2, 2.0 ** -54, 512.0, 709.78, 708.4, 745.1, 0.125, 0.25, 0.5,
+                      1.0 / 128 + 0.125, 1.0 / 128 + 0.25])
     near = np.concatenate([np.nextafter(edges, 0), edges, np.nextafter(edges, 64)])
     special = [0.0, -0.0, math.inf, -math.inf, math.nan, 1e-300, 5e-324]
-    wide = np.exp2(rng.uniform(-60, 6, n // 2)) * rng.choice([-1.0, 1.0], n // 2)
+    wide = np.exp2(rng.uniform(-60, 10, n // 2)) * rng.choice([-1.0, 1.0], n // 2)
     far = np.concatenate([rng.uniform(-40, 40, n // 4), np.exp2(rng.uniform(1, 27, n // 4))])
-    x = np.concatenate([rng.uniform(-3.2, 3.2, n), wide, far, -far, near, -near, special])
+    unit = rng.uniform(-1, 1, n // 2)
+    x = np.concatenate([rng.uniform(-3.2, 3.2, n), unit, wide, far, -far, near, -near, special])
     return np.concatenate([x, np.zeros(-len(x) % 4)])
 
 
@@ -173,11 +243,11 @@ def verify_exact_math(lib, n=1 << 17):
         True (the build may run) when both tables were found and every argument gives the
         scalar libm's bits.
     """
-    tab, atan = libm_table(), atan_table()
-    if tab is None or atan is None:
+    tables = libm_table(), atan_table(), exp_data(), asin_table()
+    if any(t is None for t in tables):
         return False
-    tab, atan = np.ascontiguousarray(tab), np.ascontiguousarray(atan)
-    lib.lockstep_xmath_table(_ptr(tab), _ptr(atan))
+    tables = [np.ascontiguousarray(t) for t in tables]
+    lib.lockstep_xmath_table(*[_ptr(t) for t in tables])
     x = np.ascontiguousarray(check_arguments(n))
     lib.lockstep_xmath_check.restype = lib.lockstep_xmath_check2.restype = ctypes.c_long
     y, x2 = (np.ascontiguousarray(v) for v in check_pairs(n))

@@ -71,7 +71,7 @@ def lockstep_flags(lanes, vector_math=None, exact_math=True):
     AVX2 and FMA (when the CPU has them) give 256-bit vectors and glibc's libmvec; contraction
     into fused multiply-adds stays off so every lane computes what the scalar C computes.
     ``vector_math`` is the ``DELTACTL_VMATH`` mask (default: the file's, all of libmvec).  A
-    build without libmvec (mask 0) takes deltactl's exact vector sin, cos and tanh
+    build without libmvec (mask 0) takes deltactl's exact vector math
     (``DELTACTL_XMATH``, :mod:`~deltactl.simulation.exact_math`) when ``exact_math``.
     """
     flags = list(_BASE_FLAGS)
@@ -167,7 +167,7 @@ class LockstepLoop:
         if not c_file.is_file() or sha256(c_file) != section["sha256"]:
             raise GeneratedCodeError(f"{c_file} is missing or does not match the manifest; run `make derive`")
         self.controller, self.lanes, self.nx = controller, int(lanes), state_size(controller)
-        for exact_math in (True, False):  # the exact vector sin, cos and tanh, unless unproven here
+        for exact_math in (True, False):  # the exact vector math, unless unproven here
             self.flags = lockstep_flags(self.lanes, vector_math, exact_math)
             self.path = _build(c_file, CONTROLLER_NAMES.index(controller), self.lanes, self.flags,
                                mode)

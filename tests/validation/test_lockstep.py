@@ -253,19 +253,22 @@ def test_sampled_sweep_rows_are_the_scalar_engines():
 
 
 def test_exact_vector_math_is_the_scalar_libms_bit_for_bit():
-    """The exact lanes' vector sin, cos (alone and as one sincos), tanh and atan2 (glibc's
-    __sin_fma / __cos_fma, tanh on __expm1_fma and __ieee754_atan2_fma arithmetic, four lanes a
-    call) against the scalar libm: 2^21 arguments over [-3.2, 3.2], 2^20 over [-40, 40] and up to
-    2^27, 2^20 log-uniform over [2^-60, 2^6] for tanh, every branch point, the signed zeros,
-    infinities and NaN; 2^21 atan2 pairs over every quadrant and branch, the table's row edges
-    and the special pairs.  Not one bit differs (else the build is not used at all)."""
+    """The exact lanes' vector sin, cos (alone and as one sincos), tanh, exp, asin and atan2
+    (glibc's __sin_fma / __cos_fma, tanh on __expm1_fma, __exp_fma, __ieee754_asin_fma and
+    __ieee754_atan2_fma arithmetic, four lanes a call) against the scalar libm: 2^21 arguments
+    over [-3.2, 3.2], 2^20 over [-1, 1], 2^20 over [-40, 40] and up to 2^27, 2^20 log-uniform
+    over [2^-60, 2^10], every branch point, the signed zeros, infinities and NaN; 2^21 atan2
+    pairs over every quadrant and branch, the table's row edges and the special pairs.  Not one
+    bit differs (else the build is not used at all)."""
     import ctypes
 
     from deltactl.model.library import load_library
-    from deltactl.simulation.exact_math import atan_table, check_arguments, check_pairs, libm_table
+    from deltactl.simulation.exact_math import (asin_table, atan_table, check_arguments, check_pairs,
+                                                exp_data, libm_table)
     from deltactl.simulation.lockstep import _cpu_flags, lockstep_loop
 
-    if not {"avx2", "fma"} <= _cpu_flags() or libm_table() is None or atan_table() is None:
+    tables = (libm_table(), atan_table(), exp_data(), asin_table())
+    if not {"avx2", "fma"} <= _cpu_flags() or any(t is None for t in tables):
         pytest.skip("no AVX2 and FMA, or no glibc tables here: the exact lanes call the scalar libm")
     loop = lockstep_loop(load_library(), "nnsmc")
     assert loop.exact_math  # the build passed its own check before use (else it fell back)
