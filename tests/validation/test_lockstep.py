@@ -263,8 +263,14 @@ def test_exact_vector_math_is_the_scalar_libms_bit_for_bit():
     import ctypes
 
     from deltactl.model.library import load_library
-    from deltactl.simulation.exact_math import (asin_table, atan_table, check_arguments, check_pairs,
-                                                exp_data, libm_table)
+    from deltactl.simulation.exact_math import (
+        asin_table,
+        atan_table,
+        check_arguments,
+        check_pairs,
+        exp_data,
+        libm_table,
+    )
     from deltactl.simulation.lockstep import _cpu_flags, lockstep_loop
 
     tables = (libm_table(), atan_table(), exp_data(), asin_table())
