@@ -27,6 +27,8 @@ Gains are dicts of named blocks (the names of ``contract.GAINS``), each a scalar
 
 import numpy as np
 
+from .compiled import evaluate
+
 __all__ = ["ModelTerms", "ctc", "smc", "nnsmc", "switching", "rbf", "law", "gain_vector",
            "weights_from_state", "weights_to_state", "S_GUARD"]
 
@@ -47,17 +49,19 @@ def _mv(M, v):
 class ModelTerms:
     """The controllers' model at a batch of measured states, from :class:`deltactl.Delta` alone.
 
-    Attributes ``M`` (N, 3, 3), ``C`` (N, 3, 3), ``D`` (N, 3, 3), ``g`` (N, 3), each from
-    the robot's public methods.
+    Attributes ``M`` (N, 3, 3), ``C`` (N, 3, 3), ``D`` (N, 3, 3), ``g`` (N, 3), each the
+    robot's compiled function behind the public method of that name (``mass_matrix``,
+    ``coriolis``, ``damping``, ``gravity``), evaluated by :func:`reference.compiled.evaluate`:
+    the method's values bit for bit, without its per-call input checks.
     """
 
     def __init__(self, model, theta, dtheta):
         theta, dtheta = _rows(theta), _rows(dtheta)
         self.theta, self.dtheta = theta, dtheta
-        self.M = np.asarray(model.mass_matrix(theta)).reshape(-1, 3, 3)
-        self.C = np.asarray(model.coriolis(theta, dtheta)).reshape(-1, 3, 3)
-        self.D = np.asarray(model.damping(theta, dtheta)).reshape(-1, 3, 3)
-        self.g = np.asarray(model.gravity(theta)).reshape(-1, 3)
+        self.M = evaluate(model, "mass_matrix", theta)[0].reshape(-1, 3, 3)
+        self.C = evaluate(model, "coriolis", theta, dtheta)[0].reshape(-1, 3, 3)
+        self.D = evaluate(model, "damping", theta, dtheta)[0].reshape(-1, 3, 3)
+        self.g = evaluate(model, "gravity", theta)[0].reshape(-1, 3)
 
 
 def _errors(terms, ref):

@@ -8,11 +8,12 @@
 - :func:`adaptive_loop`: the continuous closed loop by ``scipy.integrate.solve_ivp``
   (DOP853), with a bounded step and a cap on right-hand-side evaluations that raises.
 
-The plant is :meth:`deltactl.Delta.forward_dynamics` of the robot under ``sat(u) + d``
-(``sat`` the drive's limit, none by default); the
-joint reference is computed here from the platform trajectory by the robot's ``ik``,
-``jacobian`` and ``jacobian_dot`` (``theta_d = ik(x_d)``, ``dtheta_d = J^-1 dx_d``,
-``ddtheta_d = J^-1 (ddx_d - Jdot dtheta_d)``), not by the runtime's reference code.
+The plant is the compiled function of :meth:`deltactl.Delta.forward_dynamics` (evaluated by
+:mod:`reference.compiled`, the method's values bit for bit) under ``sat(u) + d`` (``sat`` the
+drive's limit, none by default); the joint reference is computed here from the platform
+trajectory by the robot's ``ik``, ``jacobian`` and ``jacobian_dot`` (``theta_d = ik(x_d)``,
+``dtheta_d = J^-1 dx_d``, ``ddtheta_d = J^-1 (ddx_d - Jdot dtheta_d)``), not by the runtime's
+reference code.
 Several loops (``specs``: a list of ``(controller, gains)``) run in lockstep so that every
 model evaluation is one batched call.
 """
@@ -21,6 +22,7 @@ import numpy as np
 
 from deltactl.contract import paper_circle, paper_disturbance
 
+from .compiled import evaluate
 from .ivp import EvaluationCap, solve_ivp_bounded
 from .laws import ModelTerms, ctc, nnsmc, smc
 
@@ -55,10 +57,10 @@ def initial_state(controller, ref0):
 def _padded(n):
     """The batch length the model is called with for ``n`` loops: the next power of two.
 
-    ``Delta`` runs a batch as maps of power-of-two lengths, one call each; padding the
-    batch (repeating its last row) makes one call of each model function per stage.  Each
-    row is evaluated by the same compiled code whatever the batch, so the padding changes no
-    value.
+    Padding the batch (repeating its last row) gives the model terms the batch lengths
+    ``Delta`` runs as one map each, so their arrays, and numpy's rounding in the laws on them,
+    are those of the robot's methods.  Each row is evaluated by the same compiled code
+    whatever the batch, so the padding changes no value.
     """
     return 1 << max(n - 1, 0).bit_length()
 
@@ -142,13 +144,14 @@ class Run:
 
 def _plant(robot, x6, u, d, limit=np.inf):
     """``[dtheta, ddtheta]`` (L, 6) of every loop's plant (rows of ``x6``) under
-    ``clip(u, -lim, lim) + d``, batched."""
+    ``clip(u, -lim, lim) + d``, batched: ``robot.forward_dynamics``'s compiled function, one
+    call (:func:`reference.compiled.evaluate`, the method's values bit for bit)."""
     n = len(x6)
     applied = u if limit == np.inf else np.clip(u, -limit, limit)
     m = _padded(n)
-    dd = np.asarray(robot.forward_dynamics(_pad(x6[:, 0:3], m), _pad(x6[:, 3:6], m),
-                                           _pad(applied + d, m))).reshape(-1, 3)
-    return np.hstack([x6[:, 3:6], dd[:n]])
+    dd = evaluate(robot, "forward_dynamics", _pad(x6[:, 0:3], m), _pad(x6[:, 3:6], m),
+                  _pad(applied + d, m))[0]
+    return np.hstack([x6[:, 3:6], dd.reshape(-1, 3)[:n]])
 
 
 def _stage_inputs(robot, steps, h, dist_scale):
