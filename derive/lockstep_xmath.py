@@ -1,4 +1,4 @@
-"""The exact vector math of ``generated/deltactl_lockstep.c``: glibc's arithmetic, four lanes a call.
+"""The exact vector math of ``generated/deltactl_lockstep.c``: glibc's arithmetic, 4 lanes a call.
 
 ``XMATH`` (C text, inside ``derive.lockstep_c.PRELUDE``) holds, under ``DELTACTL_XMATH``, sin,
 cos (and both of one argument), tanh, exp, asin and atan2 on 4-lane vectors with the arithmetic
@@ -9,8 +9,8 @@ of glibc's FMA variants, the setter of glibc's tables and the checks
 
 __all__ = ["XMATH"]
 
-XMATH = r"""/* DELTACTL_XMATH (AVX2 and FMA, B a multiple of 4): sin, cos, tanh, exp, asin and atan2 4 lanes
- * at a time, bit for bit glibc's __sin_fma, __cos_fma, tanh on __expm1_fma, __exp_fma,
+XMATH = r"""/* DELTACTL_XMATH (AVX2 and FMA, B a multiple of 4): sin, cos, tanh, exp, asin, atan2
+ * 4 lanes at a time, bit for bit glibc's __sin_fma, __cos_fma, tanh on __expm1_fma, __exp_fma,
  * __ieee754_asin_fma and __ieee754_atan2_fma (the variants its ifunc takes on such a CPU): the
  * arithmetic of s_sin.c for |x| < 105414350, of s_tanh.c / s_expm1.c, e_exp.c, e_asin.c for
  * |x| < 0.5 and e_atan2.c, their fused multiply-adds where that binary has them, written out;

@@ -68,8 +68,8 @@ typedef double v4 __attribute__((vector_size(32)));
         a = _ZGVdN4v_##NAME(a); memcpy((double *)&x + l, &a, 32); } \
     } else { for (int l = 0; l < B; ++l) x[l] = NAME(x[l]); } \
     return x; }
-/* DELTACTL_XMATH (AVX2 and FMA, B a multiple of 4): sin, cos, tanh, exp, asin and atan2 4 lanes
- * at a time, bit for bit glibc's __sin_fma, __cos_fma, tanh on __expm1_fma, __exp_fma,
+/* DELTACTL_XMATH (AVX2 and FMA, B a multiple of 4): sin, cos, tanh, exp, asin, atan2
+ * 4 lanes at a time, bit for bit glibc's __sin_fma, __cos_fma, tanh on __expm1_fma, __exp_fma,
  * __ieee754_asin_fma and __ieee754_atan2_fma (the variants its ifunc takes on such a CPU): the
  * arithmetic of s_sin.c for |x| < 105414350, of s_tanh.c / s_expm1.c, e_exp.c, e_asin.c for
  * |x| < 0.5 and e_atan2.c, their fused multiply-adds where that binary has them, written out;
