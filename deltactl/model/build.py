@@ -4,7 +4,9 @@ Each unit (``generated/deltactl_model_*.c``) compiles to an object named by the 
 SHA-256 (``deltactl_model_robot-<hash>.o``), so a change to one unit recompiles that unit
 only; a library is named by the hashes of the units it links.  Objects and libraries
 carry their own SHA-256 beside them (``.sha256``) and are written under temporary names
-then renamed, so a damaged, truncated or half-written build is rebuilt, never used.
+then renamed, so a damaged, truncated or half-written build is rebuilt, never used.  Every
+compile and link goes through the compile cache shared by the machine's checkouts
+(:mod:`deltactl.model.compile_cache`): a unit another checkout compiled is copied, not compiled.
 
 ``python -m deltactl.model.prebuild`` builds the checkout's library ahead of use (``make``
 runs it at install and before the tests).
@@ -21,6 +23,8 @@ import time
 from pathlib import Path
 
 from deltactl.errors import GeneratedCodeError
+from deltactl.model import compile_cache
+from deltactl.model.compile_cache import cache_dir, commit, sha256, verified
 
 __all__ = ["CFLAGS", "build_library", "cache_dir", "estimate_seconds"]
 
@@ -30,21 +34,6 @@ _COMPILE = tuple(f for f in CFLAGS if f != "-shared") + ("-c",)
 #: Compile time per 1000 operations on one core (s): gcc -O3 of the runtime units, and the
 #: derivative units (compiled at -O0 by their pragmas); measured on a quiet core, rounded up.
 SECONDS_PER_KOP = {"runtime": 0.45, "derivatives": 0.09}
-
-
-def sha256(path):
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def cache_dir():
-    """The cache folder and a phrase naming where it came from (for messages)."""
-    env = os.environ.get("DELTACTL_CACHE_DIR")
-    if env:
-        return Path(env), "DELTACTL_CACHE_DIR"
-    base = os.environ.get("XDG_CACHE_HOME")
-    if base:
-        return Path(base) / "deltactl", "XDG_CACHE_HOME"
-    return Path.home() / ".cache" / "deltactl", None
 
 
 def compiler():
@@ -71,15 +60,6 @@ def cache_error(out_dir, origin, exc):
     )
 
 
-def verified(path):
-    """A cached object or library is usable only if its recorded digest matches its bytes."""
-    digest = path.with_name(path.name + ".sha256")
-    try:
-        return digest.read_text().strip() == sha256(path)
-    except OSError:
-        return False
-
-
 def library_path(c_files, name, out_dir):
     """``out_dir/lib<name>-<key>.so``, the key hashing each unit's name and SHA-256."""
     h = hashlib.sha256()
@@ -98,19 +78,6 @@ def estimate_seconds(kops, kind="runtime", jobs=None):
     )
     rate = SECONDS_PER_KOP[kind]
     return math.ceil(rate * max(sum(kops) / min(jobs, free), max(kops))) + 1
-
-
-def commit(tmp, dest):
-    """Write ``tmp``'s digest beside it, then rename both into place (the library first)."""
-    dfd, dtmp = tempfile.mkstemp(suffix=".sha256", dir=dest.parent)
-    try:
-        with os.fdopen(dfd, "w") as f:
-            f.write(sha256(tmp) + "\n")
-        os.replace(tmp, dest)
-        os.replace(dtmp, dest.with_name(dest.name + ".sha256"))
-    finally:  # a failed rename, Ctrl-C or SIGTERM leaves no temporary digest in the cache
-        if os.path.exists(dtmp):
-            os.unlink(dtmp)
 
 
 def compile_error(cc, what, proc):
@@ -180,6 +147,18 @@ def adopt_objects(c_files, obj_dir, out_dir):
     return n
 
 
+def _announce(label, todo, c_files, kops, kind, out_dir):
+    """The one line a compile prints first: what, how many parts, about how long, where."""
+    ks = [k for c, k in zip(c_files, kops or [0] * len(c_files)) if c in todo]
+    print(
+        f"deltactl: compiling {label} ({len(todo)} of {len(c_files)} parts in parallel), "
+        f"about {estimate_seconds(ks, kind)} s, once, into {out_dir.resolve()} "
+        "(not counted in the times reported)",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
 def build_library(
     c_files,
     name,
@@ -242,26 +221,24 @@ def build_library(
         for t in tmps:
             os.unlink(t)
         raise cache_error(out_dir, origin, exc) from None
-    if todo and announce:
-        ks = [
-            k for c, k in zip(c_files, kops or [0] * len(c_files)) if any(c == t for t, _ in todo)
-        ]
-        print(
-            f"deltactl: compiling {label} ({len(todo)} of {len(c_files)} parts in parallel), "
-            f"about {estimate_seconds(ks, kind)} s, once, into {out_dir.resolve()} "
-            "(not counted in the times reported)",
-            file=sys.stderr,
-            flush=True,
-        )
     try:
-        failed = _run_all([(c, [cc, *_COMPILE, str(c), "-o", t]) for (c, _), t in zip(todo, tmps)])
+        cmds = [[cc, *_COMPILE, str(c), "-o", t] for (c, _), t in zip(todo, tmps)]
+        plans = [compile_cache.prepare(cmd) for cmd in cmds]
+        # what another checkout (or an earlier build) compiled is copied from the compile cache
+        run = [(c, cmd, p) for (c, _), cmd, p in zip(todo, cmds, plans)
+               if p is None or not p.fetch(replay=False)]
+        if run and announce:
+            _announce(label, [c for c, _, _ in run], c_files, kops, kind, out_dir)
+        failed = _run_all([(c, cmd) for c, cmd, _ in run])
         if failed:
             raise compile_error(cc, *failed)
+        for _, _, plan in run:
+            if plan is not None:
+                plan.store()
         for (_, o), t in zip(todo, tmps):
             commit(t, o)
-        proc = subprocess.run(
-            [cc, "-shared", *map(str, objs), "-o", tmps[-1], "-lm"], capture_output=True, text=True
-        )
+        link = [cc, "-shared", *map(str, objs), "-o", tmps[-1], "-lm"]
+        proc = compile_cache.run(link)
         if proc.returncode != 0:
             raise compile_error(cc, lib.name, proc)
         commit(tmps[-1], lib)
