@@ -2,7 +2,8 @@
 
 ``make test`` runs this into build/model before pytest starts, so that no test's time limit
 includes a lockstep compile and the session caches of the test processes (``seed_cache``)
-all start from the same builds instead of each compiling its own.
+all start from the same builds instead of each compiling its own.  Each compile goes through
+the compile cache (``deltactl/model/compile_cache.py``), so a second checkout copies them.
 
 Usage: ``python tools/prebuild_lockstep.py DIR [--jobs N]``.
 """
@@ -22,6 +23,12 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 2, help="compiles at once")
     args = ap.parse_args(argv)
     args.into.mkdir(parents=True, exist_ok=True)
+    from deltactl.model.compile_cache import root
+
+    # the builds go into DIR, through the machine's compile cache (the one of the cache folder
+    # the caller has, not DIR's): a loop another checkout compiled is copied
+    shared = root()
+    os.environ["DELTACTL_COMPILE_CACHE"] = str(shared) if shared else "off"
     os.environ["DELTACTL_CACHE_DIR"] = str(args.into.resolve())
 
     from deltactl import Delta, Params

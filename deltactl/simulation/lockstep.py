@@ -24,6 +24,7 @@ import numpy as np
 from deltactl.contract import CONTROLLER_NAMES, state_size
 from deltactl.control.sensing import Sensing
 from deltactl.errors import GeneratedCodeError, InvalidInput
+from deltactl.model import compile_cache
 from deltactl.model.build import (
     cache_dir,
     cache_error,
@@ -104,16 +105,22 @@ def _build(c_file, index, lanes, flags, mode="continuous"):
         os.close(fd)
     except OSError as exc:
         raise cache_error(out_dir, origin, exc) from None
-    about = 15 if mode == "continuous" else 5
-    print(f"deltactl: compiling the lockstep {CONTROLLER_NAMES[index]} {mode} loop for {lanes} "
-          f"lanes (once, about {about} s) into {out_dir}", file=sys.stderr, flush=True)
-    t0 = time.perf_counter()
+    cmd = [cc, *flags, f"-DDELTACTL_ONLY={index}", f"-DDELTACTL_LANES={lanes}", str(c_file), "-o", tmp]
+    cmd += ["-lmvec", "-lm"] if "-mavx2" in flags else ["-lm"]
     try:
-        cmd = [cc, *flags, f"-DDELTACTL_ONLY={index}", f"-DDELTACTL_LANES={lanes}", str(c_file), "-o", tmp]
-        proc = subprocess.run(cmd + ["-lmvec", "-lm"] if "-mavx2" in flags else cmd + ["-lm"],
-                              capture_output=True, text=True)
+        plan = compile_cache.prepare(cmd)  # another checkout's build of the same key is copied
+        if plan is not None and plan.fetch(replay=False):
+            commit(tmp, lib)
+            return lib
+        about = 15 if mode == "continuous" else 5
+        print(f"deltactl: compiling the lockstep {CONTROLLER_NAMES[index]} {mode} loop for {lanes} "
+              f"lanes (once, about {about} s) into {out_dir}", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise compile_error(cc, c_file, proc)
+        if plan is not None:
+            plan.store(proc.stderr)
         commit(tmp, lib)  # the library and its digest, as the model's units are cached
     except OSError as exc:
         raise cache_error(out_dir, origin, exc) from None
