@@ -8,6 +8,12 @@ STAMP := $(VENV)/.installed
 .PHONY: study derive test bench tables real-robot identification adaptive planning workflow lint clean example lib \
   install c-check mutate lock model model-derivatives memory lockstep
 JOBS := $(shell nproc 2>/dev/null || echo 2)
+# Every compile runs through deltactl's compile cache, shared by the machine's checkouts
+# (tools/cached_cc.py, docs/speed.md): a unit another clone compiled is copied in milliseconds.
+# Python without site (-S): the helper needs only the standard library.
+# DELTACTL_COMPILE_CACHE=off compiles everything.
+TOP := $(dir $(realpath $(firstword $(MAKEFILE_LIST))))
+CACHED_CC = $(abspath $(firstword $(wildcard $(PY)) $(PYTHON))) -S $(TOP)tools/cached_cc.py
 .SECONDEXPANSION:
 
 # Every install takes the exact versions of constraints.txt, the ones the documented figures come from.
@@ -70,7 +76,7 @@ $(LOCKSTEP_STAMP): $(MODEL_STAMP) generated/deltactl_lockstep.c deltactl/simulat
 
 build/examples/mass_matrix: examples/mass_matrix.c generated/deltactl_model_robot.c generated/deltactl_model.h
 	@mkdir -p build/examples
-	$(MAKE) --no-print-directory -s -C examples CC=gcc OUT=$(abspath $@)
+	$(MAKE) --no-print-directory -s -C examples CC='$(CACHED_CC) gcc' OUT=$(abspath $@)
 
 bench: $(STAMP)
 	cd bench && ../$(PY) run.py && ../$(PY) bench_sweep.py && ../$(PY) lockstep.py
@@ -135,11 +141,11 @@ lib: $(LIBS_BUILT)
 
 build/obj/%.o: generated/%.c generated/deltactl_model.h Makefile
 	@mkdir -p build/obj
-	$(CC) $(LIB_CFLAGS) -c $< -o $@
+	$(CACHED_CC) $(CC) $(LIB_CFLAGS) -c $< -o $@
 
 build/obj/f32/%.o: generated/%.c generated/deltactl_model.h Makefile
 	@mkdir -p build/obj/f32
-	$(CC) $(LIB_CFLAGS) -Dcasadi_real=float -c $< -o $@
+	$(CACHED_CC) $(CC) $(LIB_CFLAGS) -Dcasadi_real=float -c $< -o $@
 
 # The objects are kept (not intermediate): a rerun of `make lib` compiles only what changed.
 .SECONDARY: $(OBJS_deltactl_model) $(OBJS_deltactl_model_f32)
@@ -149,7 +155,7 @@ build/lib/lib%.a: $$(OBJS_$$*)
 
 build/lib/lib%.so.$(VERSION): $$(OBJS_$$*)
 	@mkdir -p build/lib
-	$(CC) -shared -Wl,-soname,lib$*.so.$(SOVERSION) -Wl,--no-undefined $^ -lm -o $@
+	$(CACHED_CC) $(CC) -shared -Wl,-soname,lib$*.so.$(SOVERSION) -Wl,--no-undefined $^ -lm -o $@
 
 build/lib/lib%.so: build/lib/lib%.so.$(VERSION)
 	ln -sf lib$*.so.$(VERSION) build/lib/lib$*.so.$(SOVERSION)
