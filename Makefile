@@ -10,10 +10,12 @@ STAMP := $(VENV)/.installed
 JOBS := $(shell nproc 2>/dev/null || echo 2)
 # Every compile runs through deltactl's compile cache, shared by the machine's checkouts
 # (tools/cached_cc.py, docs/speed.md): a unit another clone compiled is copied in milliseconds.
-# Python without site (-S): the helper needs only the standard library.
-# DELTACTL_COMPILE_CACHE=off compiles everything.
+# Python without site (-S): the helper needs only the standard library.  Relative paths in the
+# top folder's rules (the commands name no checkout); DELTACTL_COMPILE_CACHE=off compiles everything.
 TOP := $(dir $(realpath $(firstword $(MAKEFILE_LIST))))
-CACHED_CC = $(abspath $(firstword $(wildcard $(PY)) $(PYTHON))) -S $(TOP)tools/cached_cc.py
+CACHED_PY = $(firstword $(wildcard $(PY)) $(PYTHON))
+CACHED_CC = $(CACHED_PY) -S $(if $(wildcard tools/cached_cc.py),tools/cached_cc.py,$(TOP)tools/cached_cc.py)
+CACHED_CC_ABS = $(abspath $(CACHED_PY)) -S $(TOP)tools/cached_cc.py
 .SECONDEXPANSION:
 
 # Every install takes the exact versions of constraints.txt, the ones the documented figures come from.
@@ -76,7 +78,7 @@ $(LOCKSTEP_STAMP): $(MODEL_STAMP) generated/deltactl_lockstep.c deltactl/simulat
 
 build/examples/mass_matrix: examples/mass_matrix.c generated/deltactl_model_robot.c generated/deltactl_model.h
 	@mkdir -p build/examples
-	$(MAKE) --no-print-directory -s -C examples CC='$(CACHED_CC) gcc' OUT=$(abspath $@)
+	$(MAKE) --no-print-directory -s -C examples CC='$(CACHED_CC_ABS) gcc' OUT=$(abspath $@)
 
 bench: $(STAMP)
 	cd bench && ../$(PY) run.py && ../$(PY) bench_sweep.py && ../$(PY) lockstep.py
