@@ -89,7 +89,10 @@ def root():
 
 def verified(path):
     """A cached file is usable only if its recorded digest matches its bytes."""
-    return _read_verified(path) is not None
+    try:
+        return _read_verified(path) is not None
+    except OSError:
+        return False
 
 
 def _read_verified(path):
@@ -296,7 +299,7 @@ def _parse(rest):
                 output = (i + 1, False)
             elif a in ("-I", "-iquote"):
                 (quote if a == "-iquote" else dirs).append(Path(value))
-            elif a in ("-include", "-imacros") and os.path.isfile(value):
+            elif a in ("-include", "-imacros", "-T") and os.path.isfile(value):
                 inputs.append(i + 1)
             i += 2
             continue
