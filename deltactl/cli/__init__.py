@@ -172,6 +172,8 @@ def main(argv=None, stdout=None, stderr=None):
             raise
         print("deltactl: interrupted by a signal; nothing half-written is left", file=stderr)
         return 128 + Terminated.received
+    finally:  # the signal stopped this command, not what the process (a caller of main) runs next
+        Terminated.received = None
 
 
 _STAGED = re.compile(r"^\.(.+?)\.(?:partial|old)-[^/]*$|^\.(.+?)\.[^./]+\.partial(?:\.\w+)?$")
