@@ -93,7 +93,7 @@ def _sweep(samples):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=0.2, help="simulated s per run (default 0.2)")
+    ap.add_argument("--duration", type=float, default=1.0, help="simulated s per run (default 1.0)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sweep-samples", type=int, default=1000)
     ap.add_argument("--lanes", default="1,4,8,16", help="lane counts (default 1,4,8,16)")
