@@ -271,3 +271,6 @@ def test_a_signal_whose_exception_is_lost_still_stops_the_command(tmp_path, monk
     err = capsys.readouterr().err
     assert err.strip().splitlines() == ["deltactl: interrupted by a signal; nothing half-written is left"]
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    # the signal stopped that command, not what the process runs next (a sweep, another main)
+    assert Terminated.received is None
+    Terminated.check()
