@@ -102,6 +102,22 @@ def within():
     return within_bound
 
 
+#: The files that take longest (10-27 s of CPU each, docs/validation.md), run first: `make test`'s
+#: two processes take whole files in collection order, so a long file started last would keep
+#: one process busy while the other waits.
+LONGEST_FIRST = ("validation/test_planning.py", "unit/test_memory.py", "e2e/test_one_writer_processes.py",
+                 "unit/test_plan_tracking.py", "model/test_derive_checks.py", "model/test_derivatives.py",
+                 "unit/test_progress.py", "unit/test_cli_plan.py", "validation/test_lockstep.py",
+                 "validation/test_loops.py", "e2e/test_c_library.py", "model/test_generated.py",
+                 "validation/test_plan_joints.py", "validation/test_tracking.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Put :data:`LONGEST_FIRST`'s files first (a stable sort: every other order is kept)."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0].removeprefix("tests/"), len(rank)))
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
     """Attach the figures a test recorded to its report, which xdist carries to the controller."""

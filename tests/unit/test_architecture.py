@@ -156,6 +156,7 @@ def test_simulate_travels_down_the_layers(tmp_path):
     that builds a compiled loop.  Any other call from a lower layer into a higher one would be
     a climb back up the layers that the architecture rules out.
     """
+    import gc
     import sys
 
     from deltactl.cli import main
@@ -175,6 +176,9 @@ def test_simulate_travels_down_the_layers(tmp_path):
         if LAYERS[callee] > LAYERS[caller]:
             upward.add(f"{caller}:{caller_frame.f_code.co_name} -> {callee}:{frame.f_code.co_name}")
 
+    # a generator an earlier test left in a reference cycle (a sweep's batches) would be closed by
+    # the collector mid-run, which the profile reports as a call from whatever code is running
+    gc.collect()
     sys.setprofile(profile)
     try:
         code = main(["simulate", "--controller", "ctc", "--duration", "0.02", "--out", str(tmp_path / "run")])
