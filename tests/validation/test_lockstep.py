@@ -261,6 +261,7 @@ def test_exact_vector_math_is_the_scalar_libms_bit_for_bit():
     pairs over every quadrant and branch, the table's row edges and the special pairs.  Not one
     bit differs (else the build is not used at all)."""
     import ctypes
+    import platform
 
     from deltactl.model.library import load_library
     from deltactl.simulation.exact_math import (
@@ -277,6 +278,9 @@ def test_exact_vector_math_is_the_scalar_libms_bit_for_bit():
     if not {"avx2", "fma"} <= _cpu_flags() or any(t is None for t in tables):
         pytest.skip("no AVX2 and FMA, or no glibc tables here: the exact lanes call the scalar libm")
     loop = lockstep_loop(load_library(), "nnsmc")
+    if platform.libc_ver() != ("glibc", "2.36") and not loop.exact_math:
+        pytest.skip(f"{' '.join(platform.libc_ver())}: its FMA variants are not the arithmetic written "
+                    "out (read off glibc 2.36's); the exact lanes call the scalar libm here")
     assert loop.exact_math  # the build passed its own check before use (else it fell back)
     tab = libm_table().reshape(-1, 4)
     k = np.arange(17, len(tab))
