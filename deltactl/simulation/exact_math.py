@@ -43,7 +43,44 @@ def _libm_path():
     return None
 
 
-@functools.cache  # the libm a process has mapped does not change: read and searched once
+@functools.cache  # the libm a process has mapped does not change: read once, searched per table
+def _libm_bytes():
+    """The bytes of the libm mapped into this process, or None."""
+    path = _libm_path()
+    if path is None:
+        return None
+    try:
+        return Path(path).read_bytes()
+    except OSError:
+        return None
+
+
+def _frozen(values):
+    """A read-only float copy: one table shared by every build of the process."""
+    tab = np.array(values, float).ravel()
+    tab.flags.writeable = False
+    return tab
+
+
+def _find(key, before, count, accept):
+    """The first ``count`` doubles of libm starting ``before`` doubles ahead of an occurrence of
+    the double ``key`` that ``accept`` takes, read-only; or None."""
+    data = _libm_bytes()
+    if data is None:
+        return None
+    pattern = struct.pack("<d", key)
+    pos = data.find(pattern)
+    while pos >= 0:
+        start = pos - 8 * before
+        if start >= 0 and start + 8 * count <= len(data):
+            values = np.frombuffer(data, "<f8", count, start)
+            if accept(values):
+                return _frozen(values)
+        pos = data.find(pattern, pos + 1)
+    return None
+
+
+@functools.cache
 def libm_table():
     """glibc's sin/cos table (440 doubles: per row k sin, its tail, cos, its tail), or None.
 
@@ -53,28 +90,15 @@ def libm_table():
         None where no libm file holds rows matching ``math.sin(k/128)``, ``math.cos(k/128)``
         (another C library, another glibc algorithm).
     """
-    path = _libm_path()
-    if path is None:
-        return None
-    try:
-        data = Path(path).read_bytes()
-    except OSError:
-        return None
-    key = struct.pack("<d", math.sin(_FIRST / 128))
-    pos = data.find(key)
-    while pos >= 0:
-        start = pos - 32 * _FIRST
-        if start >= 0 and start + 8 * 4 * _ROWS <= len(data):
-            tab = np.frombuffer(data, "<f8", 4 * _ROWS, start).astype(float)
-            rows = tab.reshape(_ROWS, 4)
-            k = np.arange(_FIRST, _ROWS)
-            if (np.array_equal(rows[0], [0.0, 0.0, 1.0, 0.0])
-                    and np.array_equal(rows[_FIRST:, 0], [math.sin(i / 128) for i in k])
-                    and np.array_equal(rows[_FIRST:, 2], [math.cos(i / 128) for i in k])):
-                tab.flags.writeable = False  # shared by every build of the process
-                return tab
-        pos = data.find(key, pos + 1)
-    return None
+    k = np.arange(_FIRST, _ROWS)
+
+    def accept(tab):
+        rows = tab.reshape(_ROWS, 4)
+        return (np.array_equal(rows[0], [0.0, 0.0, 1.0, 0.0])
+                and np.array_equal(rows[_FIRST:, 0], [math.sin(i / 128) for i in k])
+                and np.array_equal(rows[_FIRST:, 2], [math.cos(i / 128) for i in k]))
+
+    return _find(math.sin(_FIRST / 128), 4 * _FIRST, 4 * _ROWS, accept)
 
 
 @functools.cache
@@ -82,18 +106,15 @@ def atan_table():
     """glibc's atan table (241 rows of 7 doubles: x0 near (i + 16) / 256, atan x0, ...), or None.
 
     Found in the system libm by its first two columns: ``x0`` within 1/512 of ``(i + 16) / 256``
-    and ``atan(x0)`` as the scalar libm gives it, on every row.
+    and ``atan(x0)`` as the scalar libm gives it, on every row (no value of it is known ahead,
+    so every double near 1/16 is a candidate first row).
 
     Returns
     -------
     ndarray or None
     """
-    path = _libm_path()
-    if path is None:
-        return None
-    try:
-        data = Path(path).read_bytes()
-    except OSError:
+    data = _libm_bytes()
+    if data is None:
         return None
     rows = np.arange(241)
     for offset in range(8):
@@ -104,9 +125,7 @@ def atan_table():
             tab = a[c:c + 241 * 7].reshape(241, 7)
             if (np.all((tab[:, 0] >= (rows + 15.5) / 256) & (tab[:, 0] < (rows + 16.5) / 256))
                     and all(math.atan(x0) == t1 for x0, t1 in tab[:, :2])):
-                tab = tab.ravel().astype(float)
-                tab.flags.writeable = False
-                return tab
+                return _frozen(tab)
     return None
 
 
@@ -119,26 +138,14 @@ def exp_data():
     Found in the system libm by its first entry, ``128 / ln 2``, and checked: the shift
     ``1.5 * 2^52`` and every entry within an ulp of ``2^(k/128)``.
     """
-    path = _libm_path()
-    if path is None:
-        return None
-    try:
-        data = Path(path).read_bytes()
-    except OSError:
-        return None
     k = np.arange(128)
-    pos = data.find(struct.pack("<d", 128 / math.log(2)))
-    while pos >= 0:
-        if pos + 270 * 8 <= len(data):
-            e = np.frombuffer(data, "<f8", 270, pos)
-            bits = e[14:].view("<u8")[1::2] + (k.astype(np.uint64) << np.uint64(45))
-            near = np.allclose(bits.view("<f8"), np.exp2(k / 128), rtol=3e-16)
-            if e[7] == 1.5 * 2.0 ** 52 and near:
-                e = e.astype(float)
-                e.flags.writeable = False
-                return e
-        pos = data.find(struct.pack("<d", 128 / math.log(2)), pos + 1)
-    return None
+
+    def accept(e):
+        bits = e[14:].view("<u8")[1::2] + (k.astype(np.uint64) << np.uint64(45))
+        near = np.allclose(bits.view("<f8"), np.exp2(k / 128), rtol=3e-16)
+        return e[7] == 1.5 * 2.0 ** 52 and near
+
+    return _find(128 / math.log(2), 0, 270, accept)
 
 
 @functools.cache
@@ -150,28 +157,16 @@ def asin_table():
     32 rows below 1/4, 1/4 + (i + 1/2)/256 for the 64 above, with ``1 / sqrt(1 - x0^2)`` and
     ``asin(x0)`` in the second and last columns.
     """
-    path = _libm_path()
-    if path is None:
-        return None
-    try:
-        data = Path(path).read_bytes()
-    except OSError:
-        return None
     i = np.arange(96)
     grid = np.where(i < 32, 0.125 + (i + 0.5) / 256, 0.25 + (i - 32 + 0.5) / 256)
-    key = struct.pack("<d", grid[0])
-    pos = data.find(key)
-    while pos >= 0:
-        if pos + 96 * 11 * 8 <= len(data):
-            rows = np.frombuffer(data, "<f8", 96 * 11, pos).reshape(96, 11)
-            if (np.array_equal(rows[:, 0], grid)
-                    and np.allclose(rows[:, 1], 1 / np.sqrt(1 - grid ** 2), rtol=1e-15)
-                    and np.allclose(rows[:, 8], np.arcsin(grid), rtol=3e-16)):
-                tab = rows.ravel().astype(float)
-                tab.flags.writeable = False
-                return tab
-        pos = data.find(key, pos + 1)
-    return None
+
+    def accept(tab):
+        rows = tab.reshape(96, 11)
+        return (np.array_equal(rows[:, 0], grid)
+                and np.allclose(rows[:, 1], 1 / np.sqrt(1 - grid ** 2), rtol=1e-15)
+                and np.allclose(rows[:, 8], np.arcsin(grid), rtol=3e-16))
+
+    return _find(grid[0], 0, 96 * 11, accept)
 
 
 def check_arguments(n=1 << 17, seed=0):

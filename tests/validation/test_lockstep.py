@@ -1,8 +1,9 @@
 """The lockstep loops against the scalar engine, lane by lane (``deltactl.simulation.batch``).
 
 Every lane of a lockstep group must be the scalar engine's run of the same sample: bitwise for
-SMC and NN-SMC (their lanes use the scalar libm, because the switching on ``s`` amplifies a
-last-bit difference to 1e-4 within 0.2 s, see ``tests/validation/test_loops.py``), and to
+SMC and NN-SMC (their lanes take the exact vector math, the scalar libm's bits, because the
+switching on ``s`` amplifies a last-bit difference to 1e-4 within 0.2 s, see
+``tests/validation/test_loops.py``), and to
 <= 1e-12 relative in theta for CTC, PD and the adaptive CTC, whose lanes use glibc's libmvec
 sin, cos, tanh, asin, atan2 and exp (measured <= 1.2e-15 after 0.2 s).  Groups are not a
 multiple of the lanes and hold a lane that diverges mid-run (a disturbance that flings the
@@ -133,6 +134,16 @@ def _sensed(n, fling_at=None, delay=2):
     return runs
 
 
+def _sampled_lanes_bitwise(hz, controller, runs):
+    """``runs`` in lockstep, each lane checked against its scalar sampled run; the lanes."""
+    lanes = run_many(hz, controller, runs, trajectories=True)
+    for r, lane in zip(runs, lanes):
+        scalar = run_horizon(hz, controller, r.model_params, r.disturbance, params=r.params,
+                             sensing=r.sensing)
+        _assert_bitwise(lane, scalar)
+    return lanes
+
+
 def _assert_bitwise(lane, scalar):
     """A sampled lane against the scalar sampled engine's run: every sample and metric identical."""
     assert lane.complete == scalar.complete and lane.diverged_at == scalar.diverged_at
@@ -148,16 +159,12 @@ def _assert_bitwise(lane, scalar):
 def test_sampled_lanes_are_the_scalar_runs_bitwise(controller):
     """Sampled at 1 kHz with encoders, noise and a delay of 2 periods: 11 lanes, one flung out.
 
-    Every law's sampled lanes use the scalar libm (the encoder's rounding would turn a last-bit
-    difference into a count), so each lane is the scalar sampled engine's run bit for bit.
+    Every law's sampled lanes take the exact vector math (the encoder's rounding would turn a
+    last-bit difference into a count), so each lane is the scalar sampled engine's run bit for bit.
     """
     hz = Horizon(Delta(P), duration=0.05, mode="sampled", control_rate=1000.0)
     runs = _sensed(11, fling_at=3)
-    lanes = run_many(hz, controller, runs, trajectories=True)
-    for r, lane in zip(runs, lanes):
-        scalar = run_horizon(hz, controller, r.model_params, r.disturbance, params=r.params,
-                             sensing=r.sensing)
-        _assert_bitwise(lane, scalar)
+    lanes = _sampled_lanes_bitwise(hz, controller, runs)
     assert not lanes[3].complete and 0.02 < lanes[3].diverged_at < 0.05
     assert all(res.complete for i, res in enumerate(lanes) if i != 3)
     assert lanes[0].options["engine"] == "lockstep" and lanes[0].options["sensing"]["delay"] == 2
@@ -169,11 +176,7 @@ def test_sampled_paper_length_runs_are_bitwise(controller):
     hz = Horizon(Delta(P), duration=2.0, mode="sampled", control_rate=1000.0, output_rate=500.0)
     runs = _sensed(5, delay=1)
     runs[2] = Run(P, P.scaled(1.1), _late_fling, sensing=runs[2].sensing)
-    lanes = run_many(hz, controller, runs, trajectories=True)
-    for r, lane in zip(runs, lanes):
-        scalar = run_horizon(hz, controller, r.model_params, r.disturbance, params=r.params,
-                             sensing=r.sensing)
-        _assert_bitwise(lane, scalar)
+    lanes = _sampled_lanes_bitwise(hz, controller, runs)
     assert not lanes[2].complete and 1.0 < lanes[2].diverged_at < 1.1
     assert sum(res.complete for res in lanes) == 4
 
@@ -183,11 +186,7 @@ def test_sampled_output_between_control_instants():
     hz = Horizon(Delta(P), duration=0.03, mode="sampled", control_rate=400.0, output_rate=2000.0)
     runs = _runs(3)
     runs[1].sensing = Sensing(noise=1e-5, seed=4)
-    lanes = run_many(hz, "nnsmc", runs, trajectories=True)
-    for r, lane in zip(runs, lanes):
-        scalar = run_horizon(hz, "nnsmc", r.model_params, r.disturbance, params=r.params,
-                             sensing=r.sensing)
-        _assert_bitwise(lane, scalar)
+    _sampled_lanes_bitwise(hz, "nnsmc", runs)
 
 
 @dataclasses.dataclass(frozen=True)
