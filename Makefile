@@ -19,10 +19,19 @@ CACHED_CC_ABS = $(abspath $(CACHED_PY)) -S $(TOP)tools/cached_cc.py
 .SECONDEXPANSION:
 
 # Every install takes the exact versions of constraints.txt, the ones the documented figures come from.
+# uv (itself locked there) installs them in seconds, linking the wheels from its cache (~/.cache/uv,
+# UV_CACHE_DIR) into each checkout's venv; pip takes about a minute per venv.  If uv cannot be had or
+# cannot reach its index (uv reads no pip.conf), the install says so and uses pip; INSTALLER=pip forces it.
+INSTALLER ?= uv
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -c constraints.txt -e '.[derive,test]'
+	@if [ "$(INSTALLER)" = uv ] && $(PY) -m pip install --quiet -c constraints.txt uv \
+	  && $(VENV)/bin/uv pip install --quiet --python $(PY) -c constraints.txt -e '.[derive,test]' pip; then :; \
+	else \
+	  echo "installing the locked packages with pip (about a minute)" >&2; \
+	  $(PY) -m pip install --quiet -c constraints.txt pip \
+	  && $(PY) -m pip install --quiet -c constraints.txt -e '.[derive,test]'; \
+	fi
 	touch $(STAMP)
 	$(MAKE) --no-print-directory -j$(JOBS) model
 
@@ -33,12 +42,12 @@ lock:
 	rm -rf $(LOCK_VENV)
 	$(PYTHON) -m venv $(LOCK_VENV)
 	$(LOCK_VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(LOCK_VENV)/bin/python -m pip install --quiet -e '.[derive,test]'
+	$(LOCK_VENV)/bin/python -m pip install --quiet -e '.[derive,test]' uv
 	{ echo "# The exact versions deltactl's documented figures come from: \`make study\`, \`make test\`"; \
 	  echo "# and every figure target install from here; \`make lock\` rebuilds it from a fresh environment"; \
 	  echo "# with the newest releases (then rerun the figure targets and commit both)."; \
 	  $(LOCK_VENV)/bin/python -c 'import platform; print("# made with Python", platform.python_version())'; \
-	  $(LOCK_VENV)/bin/python -m pip freeze --all --exclude-editable --exclude pip; } > constraints.txt.new
+	  $(LOCK_VENV)/bin/python -m pip freeze --all --exclude-editable; } > constraints.txt.new
 	mv constraints.txt.new constraints.txt
 	rm -rf $(LOCK_VENV)
 	@echo "constraints.txt rebuilt; \`git diff constraints.txt\` shows what moved"
