@@ -26,7 +26,7 @@ INSTALLER ?= uv
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	@if [ "$(INSTALLER)" = uv ] && $(PY) -m pip install --quiet -c constraints.txt uv \
-	  && $(VENV)/bin/uv pip install --quiet --python $(PY) -c constraints.txt -e '.[derive,test]' pip; then :; \
+	  && $(VENV)/bin/uv pip install --quiet --compile-bytecode --python $(PY) -c constraints.txt -e '.[derive,test]' pip; then :; \
 	else \
 	  echo "installing the locked packages with pip (about a minute)" >&2; \
 	  $(PY) -m pip install --quiet -c constraints.txt pip \
