@@ -72,11 +72,13 @@ derive: $(STAMP)
 # Everything the tests load or link is built first, outside their time limits: the C library,
 # the model with its derivative code and the lockstep loops (build/model), the C example.  The
 # tests then run in $(JOBS) processes (pytest-xdist), a test file to a process, each with one BLAS
-# thread (the processes already fill the cores; more threads only contend).
+# thread (the processes already fill the cores; more threads only contend).  The tests write
+# bytecode whatever PYTHONDONTWRITEBYTECODE says: pytest then rewrites each test file's asserts
+# once, not in every process (3 s of each process's collection), and deltactl's modules compile once.
 test: $(STAMP)
 	$(MAKE) --no-print-directory -j$(JOBS) lib model build/examples/mass_matrix
 	$(MAKE) --no-print-directory lockstep
-	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(PY) -m pytest -n $(JOBS) --dist loadfile
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -n $(JOBS) --dist loadfile
 
 # Every controller's lockstep loop (default lanes), compiled beside the model for the tests' caches.
 LOCKSTEP_STAMP := build/model/.lockstep
