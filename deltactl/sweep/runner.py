@@ -11,13 +11,14 @@ from deltactl.control.controllers import make_controller
 from deltactl.errors import InvalidInput, SchedulerError, Terminated
 from deltactl.fileio import writer_lock
 from deltactl.model.params import Params
+from deltactl.simulation.lockstep import LANES
 from deltactl.sweep import execution, store
 from deltactl.sweep.draws import REAL_RANGES, batches, horizon_for
 from deltactl.sweep.options import parse_controllers, parse_range, parse_scheduler, seconds
 from deltactl.sweep.summary import mark_running, summarize, write_summary
 from deltactl.validation import choice, integer, positive
 
-__all__ = ["run_sweep", "DEFAULT_BATCH_SIZE"]
+__all__ = ["run_sweep", "DEFAULT_BATCH_SIZE", "cluster_batch_size"]
 
 #: Largest number of samples in one batch (each batch runs every controller on each of its samples):
 #: four lockstep groups of 8 lanes, or eight of 4 (deltactl.simulation.lockstep.LANES, EXACT_LANES).
@@ -72,6 +73,19 @@ def _record(opt):
     return config, record
 
 
+def cluster_batch_size(remaining, slots):
+    """Samples per batch on a cluster of ``slots`` worker threads: about four batches a slot.
+
+    Above :data:`~deltactl.simulation.lockstep.LANES` the size is a multiple of it, so every
+    lockstep group of a batch is full (a batch of 25 would run 7 groups of 4 lanes, 28 lanes'
+    work); at most :data:`DEFAULT_BATCH_SIZE`.
+    """
+    size = max(1, -(-remaining // (4 * slots)))
+    if size > LANES:
+        size -= size % LANES
+    return min(DEFAULT_BATCH_SIZE, size)
+
+
 def _results(stack, opt, config, client, done):
     """The iterator of ``(batch, rows)``, lazily over the samples not in ``done``."""
     if client is None:
@@ -79,7 +93,7 @@ def _results(stack, opt, config, client, done):
         results = execution.serial_batches(config, batches(opt["samples"], done, size))
     else:
         slots = max(1, sum(client.nthreads(callback_timeout=opt["timeouts"].handshake).values()))
-        size = opt["batch_size"] or min(DEFAULT_BATCH_SIZE, max(1, -(-(opt["samples"] - len(done)) // (4 * slots))))
+        size = opt["batch_size"] or cluster_batch_size(opt["samples"] - len(done), slots)
         results = execution.dask_batches(client, config, batches(opt["samples"], done, size), opt["timeouts"])
     stack.callback(results.close)
     return results
