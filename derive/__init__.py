@@ -18,6 +18,9 @@ The runtime package ``deltactl`` never imports this package.  Modules, by concep
 - ``bodies``: the bodies' energies written by hand in numpy, the checks' reference;
 - ``checks``: the proofs ``make derive`` runs before writing anything;
 - ``export``: ``generated/`` (C, header, manifest).
+- ``lockstep``: the closed loops on B lanes at once (``generated/deltactl_lockstep.c``), from the
+  same SX; ``lockstep_order`` the order and names of its statements (sin/cos pairs and twins);
+  ``lockstep_c`` its fixed C; ``lockstep_xmath`` the exact vector math (glibc's bits).
 """
 
 __all__ = []

@@ -10,8 +10,9 @@ and ``plant_step``) and ``lockstep_sampled_<name>``, the control periods of a ch
 on the measured state, the delay queue, the zero-order hold over the plant's RK4 steps and
 the controller state by Euler, as ``deltactl/simulation/engines.py`` composes them for one
 run.  ``DELTACTL_MODE`` (1 continuous, 2 sampled, 3 both) selects the parts a build holds.
-Nothing is reordered or fused (build
-with ``-ffp-contract=off``, never ``-ffast-math``), so a lane computes what the scalar C
+No operation is changed, fused or
+reassociated (build with ``-ffp-contract=off``, never ``-ffast-math``; only independent
+statements change places, :mod:`derive.lockstep_order`), so a lane computes what the scalar C
 computes bit for bit, except in the vector math functions of glibc's libmvec (sin, cos, ...,
 selected per function by ``DELTACTL_VMATH``), which are not correctly rounded.
 
@@ -27,6 +28,7 @@ import casadi as ca
 from deltactl.contract import CONTROLLER_NAMES, state_size
 
 from .lockstep_c import PRELUDE, RUN, SAMPLED
+from .lockstep_order import inputs_of, schedule, trig_pairs
 from .units import write_if_changed
 
 __all__ = ["LOCKSTEP_NAME", "SHARED_INPUTS", "VECTOR_MATH", "lockstep_source", "write_lockstep"]
@@ -51,18 +53,22 @@ def _const(c):
     return float(c).hex()
 
 
-def _operation(f, k, shared):
-    """The C statement of instruction ``k`` of SX function ``f`` on lane vectors ``w<i>``."""
+def _operation(f, k, shared, inputs):
+    """The C statement of instruction ``k`` of SX function ``f`` on lane vectors ``v<k>``.
+
+    Each instruction's value is ``v<k>``, declared where it is computed; ``inputs[k]`` are the
+    instructions whose values it reads (:func:`derive.lockstep_order.inputs_of`).
+    """
     op, out = f.instruction_id(k), f.instruction_output(k)
-    a = [f"w{i}" for i in f.instruction_input(k)]
+    a = [f"v{i}" for i in inputs[k]]
     if op == ca.OP_INPUT:
         i, nz = f.instruction_input(k)
         arg = f.name_in(i)
-        return f"w{out[0]} = bc({arg}[{nz}]);" if arg in shared else f"w{out[0]} = ld({arg} + {nz} * B);"
+        return f"vd v{k} = bc({arg}[{nz}]);" if arg in shared else f"vd v{k} = ld({arg} + {nz} * B);"
     if op == ca.OP_OUTPUT:
         i, nz = out
         return f"st({f.name_out(i)} + {nz} * B, {a[0]});"
-    w = f"w{out[0]}"
+    w = f"vd v{k}"
     if op == ca.OP_CONST:
         return f"{w} = bc({_const(f.instruction_constant(k))});"
     if op in _BINARY:
@@ -100,38 +106,15 @@ def _signature(f, prefix):
     return f"void {prefix}{f.name()}({', '.join(params)})"
 
 
-def _sincos_pairs(f):
-    """``{k: k2}``: instruction ``k`` (sin or cos) and a later ``k2`` (the other) of the same value.
-
-    The argument's work slot must not be written from ``k`` (inclusive) to ``k2``, so both read
-    one value; the pair then costs one ``sincos`` per lane (glibc's gives sin's and cos's bits,
-    and the scalar C's compiler pairs them the same way).
-    """
-    pairs, open_, other = {}, {}, {ca.OP_SIN: ca.OP_COS, ca.OP_COS: ca.OP_SIN}
-    for k in range(f.n_instructions()):
-        op = f.instruction_id(k)
-        if op in other:
-            a = f.instruction_input(k)[0]
-            first = open_.pop((other[op], a), None)
-            if first is not None:
-                pairs[first] = k
-            elif f.instruction_output(k)[0] != a:
-                open_[(op, a)] = k
-        if op != ca.OP_OUTPUT:  # a written slot closes every pending value read from it
-            out = f.instruction_output(k)[0]
-            open_ = {key: v for key, v in open_.items() if key[1] != out or v == k}
-    return pairs
-
-
-def _paired(f, k, pairs, second):
-    """The statements of a sin/cos pair's first (``v_sincos`` into a temporary) or second half."""
-    out = f"w{f.instruction_output(k)[0]}"
-    if k in second:
-        return f"{out} = t{second[k]};"
-    k2 = pairs[k]
-    t, sin_first = f"t{k2}", f.instruction_id(k) == ca.OP_SIN
-    s, c = (out, t) if sin_first else (t, out)
-    return f"vd {t}; v_sincos(w{f.instruction_input(k)[0]}, &{s}, &{c});"
+def _trig_statement(f, item, inputs, pairs):
+    """``v_sincos`` of a pair, or ``v_sincos2`` of a pair and its twin (:mod:`derive.lockstep_order`)."""
+    names, args = [], []
+    for k in item[1:]:
+        s, c = (k, pairs[k]) if f.instruction_id(k) == ca.OP_SIN else (pairs[k], k)
+        names += [f"v{s}", f"v{c}"]
+        args.append(f"v{inputs[k][0]}")
+    call = "v_sincos" if len(args) == 1 else "v_sincos2"
+    return f"vd {', '.join(names)}; {call}({', '.join(args)}, {', '.join('&' + n for n in names)});"
 
 
 def step_source(f):
@@ -141,13 +124,11 @@ def step_source(f):
     lines += [f"  const double {n}[1] = {{{n}_s}};" for n in scalars]
     args = [n if n not in scalars else f"{n}_s" for n in [*f.name_in(), *f.name_out()]]
     lines.append("  " + " ".join(f"(void){n};" for n in args))  # an empty output is never written
-    names = [f"w{i}" for i in range(f.sz_w())]
-    for j in range(0, len(names), 16):
-        lines.append("  vd " + ", ".join(names[j:j + 16]) + ";")
-    pairs = _sincos_pairs(f)
-    second = {k2: k2 for k2 in pairs.values()}
-    lines += ["  " + (_paired(f, k, pairs, second) if k in pairs or k in second else _operation(f, k, SHARED_INPUTS))
-              for k in range(f.n_instructions())]
+    inputs = inputs_of(f)
+    pairs = trig_pairs(f, inputs)
+    lines += ["  " + (_operation(f, item[1], SHARED_INPUTS, inputs) if item[0] == "op"
+                      else _trig_statement(f, item, inputs, pairs))
+              for item in schedule(f, inputs, pairs)]
     lines.append("}")
     return "\n".join(lines) + "\n"
 

@@ -129,6 +129,29 @@ static inline void v_sincos(vd x, vd *s, vd *c) {
   for (int l = 0; l < B; ++l) { double a, b; sincos(x[l], &a, &b); (*s)[l] = a; (*c)[l] = b; }
 }
 
+/* Two sincos of independent values in one call: in the exact lanes both chains are inlined
+ * side by side, so their latencies overlap; each result is v_sincos's, bit for bit. */
+static inline void v_sincos2(vd x, vd y, vd *s, vd *c, vd *s2, vd *c2) {
+#if DELTACTL_XMATH
+  if (!(DELTACTL_VMATH & (DL_VM_SIN | DL_VM_COS))) {
+    for (int l = 0; l < B; l += 4) {
+      v4 a, b, sa, ca, sb, cb;
+      memcpy(&a, (double *)&x + l, 32);
+      memcpy(&b, (double *)&y + l, 32);
+      xm_trig(a, &sa, &ca, 3);
+      xm_trig(b, &sb, &cb, 3);
+      memcpy((double *)s + l, &sa, 32);
+      memcpy((double *)c + l, &ca, 32);
+      memcpy((double *)s2 + l, &sb, 32);
+      memcpy((double *)c2 + l, &cb, 32);
+    }
+    return;
+  }
+#endif
+  v_sincos(x, s, c);
+  v_sincos(y, s2, c2);
+}
+
 /* Lanes this file was built for, and the vector-math mask. */
 int lockstep_lanes(void) { return B; }
 int lockstep_vector_math(void) { return DELTACTL_VMATH; }
