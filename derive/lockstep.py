@@ -28,7 +28,7 @@ import casadi as ca
 from deltactl.contract import CONTROLLER_NAMES, state_size
 
 from .lockstep_c import PRELUDE, RUN, SAMPLED
-from .lockstep_order import inputs_of, schedule, trig_pairs
+from .lockstep_order import TWIN_CALLS, inputs_of, schedule, trig_pairs
 from .units import write_if_changed
 
 __all__ = ["LOCKSTEP_NAME", "SHARED_INPUTS", "VECTOR_MATH", "lockstep_source", "write_lockstep"]
@@ -106,14 +106,19 @@ def _signature(f, prefix):
     return f"void {prefix}{f.name()}({', '.join(params)})"
 
 
-def _trig_statement(f, item, inputs, pairs):
-    """``v_sincos`` of a pair, or ``v_sincos2`` of a pair and its twin (:mod:`derive.lockstep_order`)."""
+def _call_statement(f, item, inputs, pairs):
+    """The statement of a pair (``v_sincos``), two pairs (``v_twin_sincos``) or two lone calls of
+    one math function (``v_twin_<name>``), as :func:`derive.lockstep_order.schedule` orders them."""
+    if item[0] == "twin1":
+        k, j = item[1:]
+        args = ", ".join(f"v{i}" for i in [*inputs[k], *inputs[j]])
+        return f"vd v{k}, v{j}; v_twin_{TWIN_CALLS[f.instruction_id(k)]}({args}, &v{k}, &v{j});"
     names, args = [], []
     for k in item[1:]:
         s, c = (k, pairs[k]) if f.instruction_id(k) == ca.OP_SIN else (pairs[k], k)
         names += [f"v{s}", f"v{c}"]
         args.append(f"v{inputs[k][0]}")
-    call = "v_sincos" if len(args) == 1 else "v_sincos2"
+    call = "v_sincos" if len(args) == 1 else "v_twin_sincos"
     return f"vd {', '.join(names)}; {call}({', '.join(args)}, {', '.join('&' + n for n in names)});"
 
 
@@ -127,7 +132,7 @@ def step_source(f):
     inputs = inputs_of(f)
     pairs = trig_pairs(f, inputs)
     lines += ["  " + (_operation(f, item[1], SHARED_INPUTS, inputs) if item[0] == "op"
-                      else _trig_statement(f, item, inputs, pairs))
+                      else _call_statement(f, item, inputs, pairs))
               for item in schedule(f, inputs, pairs)]
     lines.append("}")
     return "\n".join(lines) + "\n"

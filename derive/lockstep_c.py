@@ -129,25 +129,20 @@ static inline void v_sincos(vd x, vd *s, vd *c) {
   for (int l = 0; l < B; ++l) { double a, b; sincos(x[l], &a, &b); (*s)[l] = a; (*c)[l] = b; }
 }
 
-/* Two sincos of independent values in one call: in the exact lanes both chains are inlined
- * side by side, so their latencies overlap; each result is v_sincos's, bit for bit. */
-static inline void v_sincos2(vd x, vd y, vd *s, vd *c, vd *s2, vd *c2) {
-#if DELTACTL_XMATH
-  if (!(DELTACTL_VMATH & (DL_VM_SIN | DL_VM_COS))) {
-    for (int l = 0; l < B; l += 4) {
-      v4 a, b, sa, ca, sb, cb;
-      memcpy(&a, (double *)&x + l, 32);
-      memcpy(&b, (double *)&y + l, 32);
-      xm_trig(a, &sa, &ca, 3);
-      xm_trig(b, &sb, &cb, 3);
-      memcpy((double *)s + l, &sa, 32);
-      memcpy((double *)c + l, &ca, 32);
-      memcpy((double *)s2 + l, &sb, 32);
-      memcpy((double *)c2 + l, &cb, 32);
-    }
-    return;
-  }
-#endif
+/* Two calls of one math function on independent values in one body (flatten: both inlined),
+ * so the two chains' latencies overlap; each result is the single call's, bit for bit. */
+#define DL_TWIN1(NAME) static inline __attribute__((flatten)) void \
+  v_twin_##NAME(vd x, vd y, vd *r, vd *q) { *r = v_##NAME(x); *q = v_##NAME(y); }
+DL_TWIN1(sin)
+DL_TWIN1(cos)
+DL_TWIN1(asin)
+static inline __attribute__((flatten)) void v_twin_atan2(vd y1, vd x1, vd y2, vd x2, vd *r,
+                                                         vd *q) {
+  *r = v_atan2(y1, x1);
+  *q = v_atan2(y2, x2);
+}
+static inline __attribute__((flatten)) void v_twin_sincos(vd x, vd y, vd *s, vd *c, vd *s2,
+                                                          vd *c2) {
   v_sincos(x, s, c);
   v_sincos(y, s2, c2);
 }

@@ -1,5 +1,5 @@
 """The lockstep step's statement order (derive/lockstep_order.py): every instruction once, after
-what it reads; a sin and a cos of one value paired; independent pairs computed as twins.
+what it reads; a sin and a cos of one value paired; independent pairs and calls as twins.
 
 Whether the reordered C computes the same bits is the trajectory tests' job
 (tests/validation/test_lockstep.py, bitwise against the scalar engine); this checks the order
@@ -18,7 +18,10 @@ def _check_order(f):
     order = lo.schedule(f, inputs, pairs)
     at = {}
     for pos, item in enumerate(order):
-        ks = [item[1]] if item[0] == "op" else [k for j in item[1:] for k in (j, pairs[j])]
+        if item[0] in ("op", "twin1"):
+            ks = list(item[1:])
+        else:
+            ks = [k for j in item[1:] for k in (j, pairs[j])]
         for k in ks:
             assert k not in at, f"instruction {k} scheduled twice"
             at[k] = pos
@@ -56,3 +59,17 @@ def test_a_twin_needs_at_most_cone_instructions_early():
     y = ca.vertcat(ca.sin(x[0]) * ca.cos(x[0]), ca.sin(far) - ca.cos(far))
     order, _ = _check_order(ca.Function("f", [x], [y]))
     assert [item[0] for item in order if item[0] != "op"] == ["pair", "pair"]
+
+
+def test_lone_calls_of_one_function_twin_when_independent():
+    x = ca.SX.sym("x", 4)
+    y1, y2 = ca.atan2(x[0], x[1] + 1), ca.atan2(x[2] * 3, x[3])  # independent: twins
+    z = ca.asin(x[0] / 4)
+    w = ca.asin(z / 2)  # reads the first asin: never its twin
+    f = ca.Function("f", [x], [ca.vertcat(y1 + y2, w)])
+    order, pairs = _check_order(f)
+    assert not pairs
+    twins = [item for item in order if item[0] == "twin1"]
+    assert [f.instruction_id(t[1]) for t in twins] == [ca.OP_ATAN2]
+    lone = [item[1] for item in order if item[0] == "op"]
+    assert sum(1 for k in lone if f.instruction_id(k) == ca.OP_ASIN) == 2
