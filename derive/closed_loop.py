@@ -32,6 +32,7 @@ from deltactl.contract import (
 
 from .functions import lean_function
 from .integrators import rk4
+from .kinematics import reciprocal
 from .model import ReducedModel
 from .regressor import slotine_li_regressor
 
@@ -101,9 +102,9 @@ def control_law(name, m, z, ref, gains):
         c = G["arctan_c"]
         sw = ca.if_else(c > 0, (2 / ca.pi) * ca.atan(c * s), ca.sign(s))
         return u_eq - G["Ks"] * sw, ca.SX(0, 1)
-    sigma = ca.exp(-((s - G["rbf_centre"]) ** 2) / G["rbf_width"] ** 2)
+    sigma = ca.exp(-((s - G["rbf_centre"]) ** 2) * reciprocal(G["rbf_width"] ** 2))
     W = ca.reshape(z, 3, 3)
-    u = u_eq - G["gamma"] * s / ca.fmax(ca.norm_2(s), S_EPS) + G["kappa"] * ca.mtimes(W, sigma)
+    u = u_eq - G["gamma"] * s * reciprocal(ca.fmax(ca.norm_2(s), S_EPS)) + G["kappa"] * ca.mtimes(W, sigma)
     dW = -G["eta"] * ca.mtimes(s, sigma.T)  # column i: -eta sigma_i s
     return u, ca.vec(dW)
 

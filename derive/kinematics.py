@@ -10,16 +10,25 @@ import casadi as ca
 
 from deltactl.contract import PARAM_NAMES
 
-from .lagrangian import leg_angles, leg_model, param_symbols
+from .lagrangian import CHART, leg_angles, leg_model, param_symbols
 from .to_casadi import to_casadi
 
-__all__ = ["Geometry", "NQ", "TH", "X", "leg_index"]
+__all__ = ["Geometry", "NQ", "TH", "X", "leg_index", "reciprocal"]
 
 #: Number of redundant coordinates.
 NQ = 12
 #: Slices of ``q``: the joint angles and the platform point.
 TH = slice(0, 3)
 X = slice(9, 12)
+
+
+def reciprocal(x):
+    """``1 / x`` as a factor to multiply by, so that quotients by ``x`` cost one division.
+
+    CasADi rewrites ``a * (1 / x)`` to ``a / x``; ``copysign(1 / x, x)`` is the same value for
+    every ``x`` (NaN stays NaN) and stays a factor.
+    """
+    return ca.copysign(1 / x, x)
 
 
 def leg_index(i):
@@ -47,6 +56,8 @@ class Geometry:
         The vertical unit vector (down).
     leg : derive.lagrangian.LegModel
         The symbolic leg model whose expressions this geometry translates.
+    inv_L2 : casadi.SX
+        ``1 / L2`` (1/m).
     """
 
     def __init__(self, p):
@@ -59,6 +70,7 @@ class Geometry:
         self.z = ca.DM([0, 0, 1])
         self.leg = leg_model()
         self.psyms = dict(zip(param_symbols(), ca.vertsplit(self.p)))
+        self.inv_L2 = reciprocal(self.P["L2"])  # one division: every quotient by L2 multiplies it
 
     def leg_substitutions(self, q, dq=None):
         """Symbol maps from the leg model's symbols to leg i's entries of ``q`` (and ``dq``) and ``p``.
@@ -77,6 +89,65 @@ class Geometry:
                 m.update({s: dq[k] for s, k in zip(self.leg.dq, idx)})
             maps.append(m)
         return maps
+
+    def chart_substitutions(self, charts, dq=None):
+        """Symbol maps from the leg model's chart values (:data:`derive.lagrangian.CHART`) to each leg's.
+
+        Parameters
+        ----------
+        charts : list of tuple
+            Per leg ``(cos theta_i, sin theta_i, cos psi_i1, sin psi_i1, cos psi_i2, sin psi_i2)``
+            (:meth:`angle_charts`, :meth:`rod_charts`).
+        dq : casadi.SX, optional
+            Redundant rates (12), for the Coriolis terms.
+
+        Returns
+        -------
+        list of dict
+            One map per leg, for :func:`derive.to_casadi.to_casadi`; ``cos`` and ``sin`` of
+            ``psi_i1 - theta_i`` come from the chart values by the difference formulas.
+        """
+        maps = []
+        for i, (ct, st, c1, s1, c2, s2) in enumerate(charts):
+            m = dict(self.psyms)
+            m.update(zip(CHART, (ct, st, c1, s1, c2, s2, c1 * ct + s1 * st, s1 * ct - c1 * st)))
+            if dq is not None:
+                m.update({s: dq[k] for s, k in zip(self.leg.dq, leg_index(i))})
+            maps.append(m)
+        return maps
+
+    def angle_charts(self, q):
+        """Each leg's chart values, the cosines and sines of its angles in ``q`` (rad)."""
+        return [tuple(f(q[k]) for k in leg_index(i) for f in (ca.cos, ca.sin)) for i in range(3)]
+
+    def rods(self, theta, x):
+        """Each rod's unit direction ``u_i = (x + r e_r - E_i) / L2`` with the platform at ``x`` (m)."""
+        P = self.P
+        return [(x + P["r"] * er - self.elbow(theta[i], i)) * self.inv_L2 for i, (er, _) in enumerate(self.frames)]
+
+    def rod_charts(self, theta, x):
+        """Each leg's chart values on the loop-closure manifold, read off its rod, and the rods.
+
+        The chart ``u = cos psi2 (cos psi1 e_r + sin psi1 z) + sin psi2 e_t`` with ``|psi2| <=
+        pi/2`` gives ``sin psi2 = u . e_t``, ``cos psi2 = sqrt((u . e_r)^2 + u_z^2)`` and
+        ``(cos psi1, sin psi1) = (u . e_r, u_z) / cos psi2``: the values of
+        :meth:`full_coordinates`' angles without an ``asin``, ``atan2``, ``sin`` or ``cos``.
+
+        Returns
+        -------
+        charts : list of tuple
+            As :meth:`chart_substitutions` takes them.
+        u : list of casadi.SX
+            :meth:`rods` (3 each).
+        """
+        u = self.rods(theta, x)
+        charts = []
+        for i, (er, et) in enumerate(self.frames):
+            ur, ut = ca.dot(u[i], er), ca.dot(u[i], et)
+            c2 = ca.sqrt(ur * ur + u[i][2] * u[i][2])
+            inv_c2 = reciprocal(c2)
+            charts.append((ca.cos(theta[i]), ca.sin(theta[i]), ur * inv_c2, u[i][2] * inv_c2, c2, ut))
+        return charts, u
 
     def rod_direction(self, q, i):
         """Rod ``i``'s unit direction ``u_i`` in the base frame, from its chart angles in ``q``."""
@@ -172,11 +243,8 @@ class Geometry:
 
     def full_coordinates(self, theta, x):
         """``q(theta)`` on the loop-closure manifold: ``x`` from fk (m), ``psi`` from the rod directions (rad)."""
-        P = self.P
         psi = []
-        for i in range(3):
-            er, et = self.frames[i]
-            u = (x + P["r"] * er - self.elbow(theta[i], i)) / P["L2"]
+        for u, (er, et) in zip(self.rods(theta, x), self.frames):
             psi += [ca.atan2(u[2], ca.dot(u, er)), ca.asin(ca.dot(u, et))]
         return ca.vertcat(theta, *psi, x)
 

@@ -14,13 +14,22 @@ Every leg's kinetic energy involves only its own ``(theta_i, psi_i1, psi_i2)``
 and is the same function in the leg frame, so the 12 x 12 mass matrix is three
 copies of one 3 x 3 leg block plus ``mP * I`` for the platform.  The Christoffel
 symbols are taken of that small block.
+
+Every term is also given in the leg's *chart values* (:data:`CHART`): the cosines and sines of
+``theta``, ``psi1``, ``psi2`` and ``psi1 - theta``.  On the loop-closure manifold the reduced
+model takes the rod angles' cosines and sines from the rod direction itself, with no inverse
+or forward trigonometric call (:meth:`derive.kinematics.Geometry.rod_charts`).
 """
 
 import sympy as sp
 
 from deltactl.contract import PARAM_NAMES
 
-__all__ = ["LegModel", "leg_model", "leg_angles", "param_symbols"]
+__all__ = ["LegModel", "leg_model", "leg_angles", "param_symbols", "CHART"]
+
+#: A leg's chart values, what its terms are written in: cos and sin of theta, psi1, psi2,
+#: then of psi1 - theta.
+CHART = sp.symbols("c_theta s_theta c_psi1 s_psi1 c_psi2 s_psi2 c_delta s_delta", real=True)
 
 LEG_ANGLES = (0, 2 * sp.pi / 3, 4 * sp.pi / 3)
 
@@ -54,6 +63,8 @@ class LegModel:
         ``dV/dq`` of the leg (N m).
     u : sympy.Matrix
         Rod direction in the leg frame ``(e_r, e_t, z)`` components.
+    chart : dict of str to sympy.Expr or sympy.Matrix
+        ``M``, ``C``, ``Cdq``, ``V`` and ``grad_V`` in the chart values :data:`CHART` and ``dq``.
     """
 
     def __init__(self):
@@ -96,6 +107,25 @@ class LegModel:
         self.V = -g * (m1 * L1 / 2 * sp.sin(th) + m2 * rod_com[2])
         self.grad_V = sp.Matrix([self.V]).jacobian(q).T
         self.T = (dq.T * self.M * dq)[0, 0] / 2
+
+        angles = (th, p1, p2, p1 - th)
+        trig = dict(zip([f(a) for a in angles for f in (sp.cos, sp.sin)], CHART))
+        self.chart = {k: _in_chart(getattr(self, k), trig, self.q)
+                      for k in ("M", "C", "Cdq", "V", "grad_V")}
+
+
+def _in_chart(expr, trig, angles):
+    """``expr`` with every cosine and sine of the leg angles replaced by its chart value.
+
+    Other trigonometric terms (``sin(2 psi2)``) are expanded first; no angle may be left.
+    """
+    other = {a: sp.expand_trig(a) for a in expr.atoms(sp.sin, sp.cos) if a not in trig}
+    out = expr.xreplace(other).xreplace(trig)
+    left = out.free_symbols & set(angles)
+    if left:
+        names = sorted(map(str, left))
+        raise ValueError(f"a leg term keeps the angles {names} outside cos and sin: {out}")
+    return out
 
 
 _LEG = None

@@ -84,6 +84,8 @@ def _operation(f, k, shared, inputs):
         return f"{w} = {simple[op]};"
     if op in VECTOR_MATH:
         return f"{w} = v_{VECTOR_MATH[op][0]}({', '.join(a)});"
+    if op == ca.OP_COPYSIGN:
+        return f"{w} = v_copysign({a[0]}, {a[1]});"
     if op in (ca.OP_FMAX, ca.OP_FMIN):
         return f"{w} = v_{'fmax' if op == ca.OP_FMAX else 'fmin'}({a[0]}, {a[1]});"
     if op == ca.OP_AND:

@@ -61,6 +61,10 @@ static inline vd sel(vl m, vd a, vd b) { return (vd)((m & (vl)a) | (~m & (vl)b))
 static inline vd truth(vl m) { return (vd)(m & (vl)bc(1.0)); }
 static inline vd v_sqrt(vd x) { for (int l = 0; l < B; ++l) x[l] = sqrt(x[l]); return x; }
 static inline vd v_fabs(vd x) { for (int l = 0; l < B; ++l) x[l] = fabs(x[l]); return x; }
+static inline vd v_copysign(vd x, vd y) {
+  for (int l = 0; l < B; ++l) x[l] = copysign(x[l], y[l]);
+  return x;
+}
 static inline vd v_fmax(vd x, vd y) {
   for (int l = 0; l < B; ++l) x[l] = fmax(x[l], y[l]);
   return x;

@@ -9,7 +9,7 @@ shares them between outputs.
 
 import casadi as ca
 
-from .kinematics import X
+from .kinematics import X, reciprocal
 from .redundant import RedundantModel
 from .separation import leg_kinematics, second_order, separation_matrix
 
@@ -36,6 +36,9 @@ class ReducedModel:
         Platform point (m).
     q, dq : casadi.SX
         Redundant coordinates and rates on the loop-closure manifold (12 each).
+    chart : casadi.SX
+        The legs' chart values (18), read off the rods
+        (:meth:`derive.kinematics.Geometry.rod_charts`); every term below is written in them.
     kin : dict
         :func:`derive.separation.leg_kinematics` at ``q``.
     R : casadi.SX
@@ -64,19 +67,21 @@ class ReducedModel:
         self.theta, self.dtheta, self.p = theta, dtheta, p
         self.x = G.fk(theta)
         self.q = G.full_coordinates(theta, self.x)
-        self.kin = leg_kinematics(G, self.q)
+        charts, u = G.rod_charts(theta, self.x)
+        self.chart = rm.chart_of(charts)  # the terms read the rods, not q's angles: no inverse trig
+        self.kin = leg_kinematics(G, charts, u)
         self.R = separation_matrix(G, self.q, self.kin)
         self.dq = ca.mtimes(self.R, dtheta)
-        self.Mq = rm.mass_matrix(self.q)
+        self.Mq = rm.mass_matrix(self.q, self.chart)
         M = ca.mtimes([self.R.T, self.Mq, self.R])
         self.M = (M + M.T) / 2  # exact symmetry of the generated entries
         self.c = ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR_times(dtheta))
-                           + rm.coriolis_vector(self.q, self.dq))
-        self.g = ca.mtimes(self.R.T, rm.gravity(self.q))
+                           + rm.coriolis_vector(self.q, self.dq, self.chart))
+        self.g = ca.mtimes(self.R.T, rm.gravity(self.q, self.chart))
         self.D = G.P["damping"] * ca.SX.eye(3)
         self.friction = self.friction_at(dtheta)
         self.J = self.R[X, :]
-        self.V = rm.potential(self.q)
+        self.V = rm.potential(self.q, self.chart)
 
     def dR_times(self, w):
         """``dR/dt w`` along the motion (12), structured (:func:`derive.separation.second_order`)."""
@@ -95,17 +100,17 @@ class ReducedModel:
     def coriolis_times(self, v):
         """``C_theta(theta, dtheta) v`` (N m for ``v`` in rad/s) without forming the matrix."""
         return ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR_times(v))
-                         + ca.mtimes(self.redundant.coriolis(self.q, self.dq), ca.mtimes(self.R, v)))
+                         + ca.mtimes(self.redundant.coriolis(self.q, self.dq, self.chart), ca.mtimes(self.R, v)))
 
     def coriolis_matrix(self):
         """``C_theta = R^T (M dR/dt + C(q, dq) R)`` (3 x 3, kg m^2/s), Christoffel-consistent."""
         return ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR)
-                         + ca.mtimes(self.redundant.coriolis(self.q, self.dq), self.R))
+                         + ca.mtimes(self.redundant.coriolis(self.q, self.dq, self.chart), self.R))
 
     def coulomb_at(self, v):
         """The Coulomb part of the joint friction at joint rates ``v``: ``f_c tanh(v / v_s)`` (N m)."""
         P = self.geometry.P
-        return P["coulomb_friction"] * ca.tanh(v / P["coulomb_velocity"])
+        return P["coulomb_friction"] * ca.tanh(v * reciprocal(P["coulomb_velocity"]))
 
     def friction_at(self, v):
         """Joint friction torque ``D v + f_c tanh(v / v_s)`` (N m) at joint rates ``v`` (rad/s)."""
@@ -139,4 +144,4 @@ def solve_sym3(M, b):
     c33 = a11 * a22 - a12 * a12
     det = a11 * c11 + a12 * c12 + a13 * c13
     adj = ca.vertcat(ca.horzcat(c11, c12, c13), ca.horzcat(c12, c22, c23), ca.horzcat(c13, c23, c33))
-    return ca.mtimes(adj, b) / det
+    return ca.mtimes(adj, b) * reciprocal(det)

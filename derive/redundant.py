@@ -4,7 +4,10 @@
 ``(theta_i, psi_i1, psi_i2)`` and is the same function in the leg frame, so the 12 x 12
 mass matrix is three copies of the sympy leg block (:mod:`derive.lagrangian`), with the
 motor's reflected inertia ``N^2 J_m`` on each shoulder angle, plus ``(mP + payload) I`` for
-the platform; the Christoffel matrix and the gravity vector likewise.
+the platform; the Christoffel matrix and the gravity vector likewise.  Every term is
+written in the legs' chart values (cosines and sines of the angles,
+:data:`derive.lagrangian.CHART`): of ``q``'s angles for a generic ``q``, or read off the
+rods on the loop-closure manifold.
 """
 
 import casadi as ca
@@ -13,7 +16,10 @@ import sympy as sp
 from .kinematics import NQ, Geometry, leg_index
 from .to_casadi import to_casadi
 
-__all__ = ["RedundantModel"]
+__all__ = ["RedundantModel", "NCHART"]
+
+#: Length of the chart vector: cos and sin of each leg's three angles.
+NCHART = 18
 
 
 class RedundantModel:
@@ -37,43 +43,57 @@ class RedundantModel:
     def __init__(self, p):
         self.p = p
         self.geometry = Geometry(p)
-        q, dq = ca.SX.sym("q", NQ), ca.SX.sym("dq", NQ)
-        self._M = ca.Function("M", [q, p], [self._mass_matrix_sx(q)])
-        self._C = ca.Function("C", [q, dq, p], [self._coriolis_sx(q, dq)])
-        self._c = ca.Function("c", [q, dq, p], [self._coriolis_vector_sx(q, dq)])
-        self._g = ca.Function("g", [q, p], [self._gravity_sx(q)])
-        self._V = ca.Function("V", [q, p], [self._potential_sx(q)])
+        T, dq, z = ca.SX.sym("chart", NCHART), ca.SX.sym("dq", NQ), ca.SX.sym("z")
+        charts = self._split(T)
+        self._M = ca.Function("M", [T, p], [self._mass_matrix_sx(charts)])
+        self._C = ca.Function("C", [T, dq, p], [self._coriolis_sx(charts, dq)])
+        self._c = ca.Function("c", [T, dq, p], [self._coriolis_vector_sx(charts, dq)])
+        self._g = ca.Function("g", [T, p], [self._gravity_sx(charts)])
+        self._V = ca.Function("V", [T, z, p], [self._potential_sx(charts, z)])
 
-    # -- the public face: functions of any (q, dq) ------------------------------
-    def mass_matrix(self, q):
-        """``M(q)`` (12 x 12; kg for the platform rows, kg m^2 for the angles)."""
-        return self._M(q, self.p)
+    # -- the public face: functions of any (q, dq), or of the chart values --------
+    def chart(self, q):
+        """The chart vector of ``q``: per leg ``cos, sin`` of ``theta_i, psi_i1, psi_i2`` (18)."""
+        return ca.vertcat(*[v for c in self.geometry.angle_charts(q) for v in c])
 
-    def coriolis(self, q, dq):
+    @staticmethod
+    def chart_of(charts):
+        """The chart vector (18) of per-leg chart values (:meth:`derive.kinematics.Geometry.rod_charts`)."""
+        return ca.vertcat(*[v for c in charts for v in c])
+
+    @staticmethod
+    def _split(T):
+        return [tuple(T[6 * i + j] for j in range(6)) for i in range(3)]
+
+    def mass_matrix(self, q, chart=None):
+        """``M(q)`` (12 x 12; kg for the platform rows, kg m^2 for the angles).
+
+        ``chart``, if given, is :meth:`chart` of ``q`` computed another way (the reduced model
+        reads it off the rods); the angles in ``q`` are then not used.
+        """
+        return self._M(self.chart(q) if chart is None else chart, self.p)
+
+    def coriolis(self, q, dq, chart=None):
         """Christoffel matrix ``C(q, dq)`` (12 x 12), ``dM/dt - 2C`` skew-symmetric."""
-        return self._C(q, dq, self.p)
+        return self._C(self.chart(q) if chart is None else chart, dq, self.p)
 
-    def coriolis_vector(self, q, dq):
+    def coriolis_vector(self, q, dq, chart=None):
         """``C(q, dq) dq`` (12; N m for the angles, N for the platform), simplified on its own."""
-        return self._c(q, dq, self.p)
+        return self._c(self.chart(q) if chart is None else chart, dq, self.p)
 
-    def gravity(self, q):
+    def gravity(self, q, chart=None):
         """``g(q) = dV/dq`` (12; N m for the angles, N for the platform)."""
-        return self._g(q, self.p)
+        return self._g(self.chart(q) if chart is None else chart, self.p)
 
-    def potential(self, q):
+    def potential(self, q, chart=None):
         """``V(q) = -g sum(m z)`` over the bodies (J)."""
-        return self._V(q, self.p)
+        return self._V(self.chart(q) if chart is None else chart, q[11], self.p)
 
-    # -- the expressions, from the sympy leg model -------------------------------
-    def _legs(self, q, dq=None):
-        """``(i, symbol map)`` per leg."""
-        return enumerate(self.geometry.leg_substitutions(q, dq))
-
-    def _leg_blocks(self, block, q, dq=None):
-        """The 12 x 12 matrix with the leg matrix ``block`` (sympy, 3 x 3) at each leg's coordinates."""
+    # -- the expressions, from the sympy leg model in its chart values ------------
+    def _leg_blocks(self, block, charts, dq=None):
+        """The 12 x 12 matrix with the leg matrix ``block`` (sympy, 3 x 3) at each leg's chart values."""
         out = ca.SX(NQ, NQ)
-        for i, m in self._legs(q, dq):
+        for i, m in enumerate(self.geometry.chart_substitutions(charts, dq)):
             idx = leg_index(i)
             values = to_casadi(block, m)
             for a in range(3):
@@ -82,9 +102,9 @@ class RedundantModel:
                         out[idx[a], idx[b]] = values[a, b]
         return out
 
-    def _mass_matrix_sx(self, q):
+    def _mass_matrix_sx(self, charts):
         """Three copies of the leg block (plus ``N^2 J_m`` on each shoulder angle) and ``(mP + payload) I``."""
-        M = self._leg_blocks(self.geometry.leg.M, q)
+        M = self._leg_blocks(self.geometry.leg.chart["M"], charts)
         P = self.geometry.P
         for i in range(3):  # the motor behind the gearbox: N^2 J_m on each shoulder angle
             k = leg_index(i)[0]
@@ -99,26 +119,26 @@ class RedundantModel:
         P = self.geometry.P
         return P["mP"] + P["payload"]
 
-    def _coriolis_sx(self, q, dq):
-        return self._leg_blocks(self.geometry.leg.C, q, dq)
+    def _coriolis_sx(self, charts, dq):
+        return self._leg_blocks(self.geometry.leg.chart["C"], charts, dq)
 
-    def _coriolis_vector_sx(self, q, dq):
+    def _coriolis_vector_sx(self, charts, dq):
         c = ca.SX(NQ, 1)
-        for i, m in self._legs(q, dq):
-            c[leg_index(i)] = to_casadi(self.geometry.leg.Cdq, m)
+        for i, m in enumerate(self.geometry.chart_substitutions(charts, dq)):
+            c[leg_index(i)] = to_casadi(self.geometry.leg.chart["Cdq"], m)
         return c
 
-    def _gravity_sx(self, q):
+    def _gravity_sx(self, charts):
         P = self.geometry.P
         gq = ca.SX(NQ, 1)
-        for i, m in self._legs(q):
-            gq[leg_index(i)] = to_casadi(self.geometry.leg.grad_V, m)
+        for i, m in enumerate(self.geometry.chart_substitutions(charts)):
+            gq[leg_index(i)] = to_casadi(self.geometry.leg.chart["grad_V"], m)
         gq[11] = -P["g"] * self.platform_mass
         return gq
 
-    def _potential_sx(self, q):
+    def _potential_sx(self, charts, z):
         P = self.geometry.P
-        V = -P["g"] * self.platform_mass * q[11]
-        for _, m in self._legs(q):
-            V += to_casadi(self.geometry.leg.V, m)
+        V = -P["g"] * self.platform_mass * z
+        for m in self.geometry.chart_substitutions(charts):
+            V += to_casadi(self.geometry.leg.chart["V"], m)
         return V

@@ -38,8 +38,8 @@ SOVERSION = VERSION.split(".")[0]
 HEAP = {"malloc", "calloc", "realloc", "free", "reallocarray", "aligned_alloc", "posix_memalign", "memalign",
         "valloc", "pvalloc", "strdup", "strndup", "__libc_malloc"}
 #: The only symbols the library takes from outside: libm, and memset.
-EXTERNAL = {"acos", "asin", "atan", "atan2", "cos", "exp", "fmax", "fmin", "sin", "sincos", "sqrt", "sqrtf", "tanh",
-            "memset"}
+EXTERNAL = {"acos", "asin", "atan", "atan2", "copysign", "cos", "exp", "fmax", "fmin", "sin", "sincos", "sqrt",
+            "sqrtf", "tanh", "memset"}
 U = [1.0, -0.5, 0.25]  # the torque of examples/dynamics.c
 
 

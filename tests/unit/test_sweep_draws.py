@@ -45,8 +45,10 @@ def test_a_row_is_the_run_of_its_draws():
     assert got["sample"] == 11 and got["controller"] == "smc" and got["diverged"] == 0
     assert got["diverged_at_s"] is None
     for k, v in res.metrics.items():
-        if k != "wall_time_s":
-            assert got[k] == v
+        if k.startswith("max_") or k == "saturated_fraction":
+            assert got[k] == v, k
+        elif k != "wall_time_s":  # sums: the batch adds chunk by chunk, the whole run at once
+            assert got[k] == pytest.approx(v, rel=1e-14, abs=0), k
 
 
 def test_a_worker_with_another_compiled_model_is_refused():
