@@ -17,7 +17,6 @@ import types
 
 import numpy as np
 
-from deltactl.contract import paper_disturbance
 from deltactl.control.controllers import make_controller
 from deltactl.errors import InvalidInput, InvalidType
 from deltactl.model.params import Params
@@ -198,15 +197,18 @@ def _disturbances(horizon, chunk, group, B):
     """The lanes' disturbances at the chunk's stage times, ``(2 steps + 1, 3, B)`` C-contiguous.
 
     The paper's disturbance is ``scale [sin 20t, cos 20t, sin 20t]``: its sine and cosine are
-    computed once for every lane that scales it (the same products as
-    :meth:`Horizon.disturbance_at`, bit for bit), a callable's per lane; padding repeats lane 0.
+    computed once per chunk (:attr:`Chunk.disturbance_terms`) for every group and lane that
+    scales them (the same products as :meth:`Horizon.disturbance_at`, bit for bit), a callable's
+    per lane; padding repeats lane 0.
     """
     d = np.empty((len(chunk.t), 3, B))
     scaled = [lane for lane, g in enumerate(group) if g.func is None]
     if scaled:
         scales = np.array([group[lane].scale for lane in scaled], float)
-        for k, dk in enumerate(paper_disturbance(chunk.t[:, None], scales)):  # (steps, lanes) each
-            d[:, k, scaled] = dk
+        lanes = slice(0, len(scaled)) if scaled == list(range(len(scaled))) else scaled
+        sin, cos = chunk.disturbance_terms  # the chunk's, shared by every group of a batch
+        for k, term in enumerate((sin, cos, sin)):
+            d[:, k, lanes] = scales * term[:, None]  # (steps, lanes): scale * term, as paper_disturbance
     for lane, g in enumerate(group):
         if g.func is not None:
             d[:, :, lane] = horizon.disturbance_at(chunk, g.func, g.scale).T

@@ -12,11 +12,12 @@ so memory stays bounded whatever the output rate and the step.
 """
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
 
-from deltactl.contract import BLOCK_STEPS, paper_disturbance
+from deltactl.contract import BLOCK_STEPS, paper_disturbance, paper_disturbance_terms
 from deltactl.errors import InvalidInput, InvalidType
 from deltactl.model.delta import Delta
 from deltactl.simulation.joint_reference import joint_reference
@@ -94,6 +95,11 @@ class Chunk:
     def ref_at(self, half_steps):
         """The reference columns at stage indices ``half_steps`` (multiples of ``stride``)."""
         return self.ref[:, np.asarray(half_steps) // self.stride]
+
+    @functools.cached_property
+    def disturbance_terms(self):
+        """``(sin 20t, cos 20t)`` at its stage times, computed once for every run that scales them."""
+        return paper_disturbance_terms(self.t)
 
 
 class Horizon:
