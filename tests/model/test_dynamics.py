@@ -133,7 +133,7 @@ def test_gravity_is_gradient_of_potential(robot, states, within):
     g = robot.gravity(theta)
     fd = grad_theta(lambda t: robot.energy(t, dtheta)[1], theta)
     err = rel_err(g, fd)
-    within("dynamics: gravity is gradient of potential [1]", err, 5e-9)  # measured 4.4e-10
+    within("dynamics: gravity is gradient of potential [1]", err, 5e-9)  # measured 6.7e-10
     err = rel_err(g, grad_theta(lambda t: potential_by_hand(robot, t), theta))
     within("dynamics: gravity is gradient of potential [2]", err, 5e-9)  # measured 5.3e-10
 
@@ -166,7 +166,7 @@ def test_mdot_minus_2c_is_skew(robot, states, within):
     N = Md - 2 * C
     scale = np.linalg.norm(Md, axis=(1, 2)) + 2 * np.linalg.norm(C, axis=(1, 2))
     skew = np.max(np.linalg.norm(N + N.transpose(0, 2, 1), axis=(1, 2)) / scale)
-    within("dynamics: mdot minus 2c is skew [1]", skew, 1.5e-8)  # measured 1.2e-9
+    within("dynamics: mdot minus 2c is skew [1]", skew, 1.5e-8)  # measured 5.8e-10
     # Not trivially skew: the symmetric part of C alone is far from zero.
     assert np.min(np.linalg.norm(C + C.transpose(0, 2, 1), axis=(1, 2)) / scale) > 1e-3
 
@@ -175,13 +175,13 @@ def test_coriolis_vector_is_matrix_times_rate(robot, states, within):
     theta, dtheta, _ = states
     c = robot.coriolis_vector(theta, dtheta)
     err = rel_err(c, np.einsum("nij,nj->ni", robot.coriolis(theta, dtheta), dtheta))
-    within("dynamics: coriolis vector is matrix times rate [1]", err, 3e-15)  # measured 2.7e-16
+    within("dynamics: coriolis vector is matrix times rate [1]", err, 3e-15)  # measured 2.0e-16
 
 
 def test_coriolis_is_quadratic_in_rate(robot, states, within):
     theta, dtheta, _ = states
     err = rel_err(robot.coriolis_vector(theta, 3 * dtheta), 9 * robot.coriolis_vector(theta, dtheta))
-    within("dynamics: coriolis is quadratic in rate [1]", err, 1e-14)  # measured 8.4e-16
+    within("dynamics: coriolis is quadratic in rate [1]", err, 1e-14)  # measured 3.6e-16
     err = rel_err(robot.coriolis(theta, -2 * dtheta), -2 * robot.coriolis(theta, dtheta))
     within("dynamics: coriolis is quadratic in rate [2]", err, 1e-15)  # measured 0
 
@@ -195,7 +195,7 @@ def test_inverse_of_forward_dynamics(robot, damped, states, within):
         # and inverse dynamics is M ddtheta + C dtheta + D dtheta + g.
         want = (np.einsum("nij,nj->ni", r.mass_matrix(theta), dd) + r.coriolis_vector(theta, dtheta)
                 + np.einsum("nij,nj->ni", r.damping(theta, dtheta), dtheta) + r.gravity(theta))
-        within("dynamics: inverse of forward dynamics [2]", rel_err(want, u), 5e-15)  # measured 3.5e-16
+        within("dynamics: inverse of forward dynamics [2]", rel_err(want, u), 5e-15)  # measured 4.0e-16
 
 
 def test_forward_dynamics_by_lagrange_from_energy(robot, damped, states, measured, within):
@@ -215,10 +215,10 @@ def test_forward_dynamics_by_lagrange_from_energy(robot, damped, states, measure
         dd = np.linalg.solve(M, rhs[..., None])[..., 0]
         err = rel_err(r.forward_dynamics(theta, dtheta, u), dd)
         measured("forward_dynamics vs Lagrange's equations from energy by FD (relative)", err)
-        within("dynamics: forward dynamics by lagrange from energy [1]", err, 1e-9)  # measured 1.1e-10
+        within("dynamics: forward dynamics by lagrange from energy [1]", err, 1e-9)  # measured 1.3e-10
         # The Coriolis vector is Mdot dtheta - dT/dtheta (Christoffel form).
         err = rel_err(r.coriolis_vector(theta, dtheta), np.einsum("nij,nj->ni", Md, dtheta) - dT)
-        within("dynamics: forward dynamics by lagrange from energy [2]", err, 4e-9)  # measured 3.7e-10
+        within("dynamics: forward dynamics by lagrange from energy [2]", err, 4e-9)  # measured 5.6e-10
 
 
 def test_damping(robot, damped, states, within):
@@ -255,7 +255,7 @@ def test_free_motion_conserves_energy(robot, rng, reachable, within):
         dth = dth + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
     E1 = np.sum(robot.energy(th, dth), axis=0)
     T0 = robot.energy(theta, dtheta)[0]
-    within("dynamics: free motion conserves energy [1]", np.max(np.abs(E1 - E0) / T0), 7e-12)  # measured 6.7e-13
+    within("dynamics: free motion conserves energy [1]", np.max(np.abs(E1 - E0) / T0), 7e-12)  # measured 8.4e-13
     assert np.max(np.abs(th - theta)) > 1e-2  # it did move
 
 
@@ -295,13 +295,13 @@ def test_loop_closure(robot, full_states, within):
     _, _, _, q, dq = full_states
     phi = _full(robot, "constraint", q.T)
     assert phi.shape == (250, 9)
-    within("dynamics: loop closure [1]", np.max(np.abs(phi)), 5e-15)  # measured 3.9e-16
+    within("dynamics: loop closure [1]", np.max(np.abs(phi)), 5e-15)  # measured 3.3e-16
     # and the constraint is not trivially zero: a perturbed q violates it.
     assert np.min(np.max(np.abs(_full(robot, "constraint", (q + 1e-3).T)), axis=1)) > 1e-5
     # dq is tangent to the manifold.
     Phi = _full(robot, "constraint_jacobian", q.T)
     within("dynamics: loop closure [2] (tangent velocity, relative)",
-           np.max(np.abs(np.einsum("nij,nj->ni", Phi, dq))) / np.max(np.abs(dq)), 2e-15)  # 1.7e-16
+           np.max(np.abs(np.einsum("nij,nj->ni", Phi, dq))) / np.max(np.abs(dq)), 2e-15)  # 1.4e-16
 
 
 def test_constraint_jacobian_and_bias_by_finite_differences(robot, full_states, within):
@@ -330,10 +330,10 @@ def test_reduced_model_is_projection_of_full_model(robot, full_states, within):
     err = rel_err(robot.mass_matrix(theta), np.einsum("nki,nkl,nlj->nij", R, Mq, R))
     within("dynamics: reduced model is projection of full model [1]", err, 5e-15)  # measured 3.1e-16
     err = rel_err(robot.gravity(theta), np.einsum("nki,nk->ni", R, gq))
-    within("dynamics: reduced model is projection of full model [2]", err, 1e-15)  # measured 0
+    within("dynamics: reduced model is projection of full model [2]", err, 1e-15)  # measured 2.3e-16
     T, _ = robot.energy(theta, dtheta)
     err = rel_err(T, 0.5 * np.einsum("ni,nij,nj->n", dq, Mq, dq))
-    within("dynamics: reduced model is projection of full model [3]", err, 3e-15)  # measured 2.7e-16
+    within("dynamics: reduced model is projection of full model [3]", err, 3e-15)  # measured 4.0e-16
 
 
 @pytest.mark.parametrize("damping", [0.0, 0.7])
@@ -357,10 +357,10 @@ def test_multiplier_form_equals_reduced_model(full_states, damping, within):
     sol = np.linalg.solve(K, rhs[..., None])[..., 0]
     got = r.forward_dynamics(theta, dtheta, u)
     err = np.max(np.linalg.norm(sol[:, :3] - got, axis=1) / np.linalg.norm(got, axis=1))
-    within("dynamics: multiplier form equals reduced model [1]", err, 3e-14)  # measured 3.1e-15
+    within("dynamics: multiplier form equals reduced model [1]", err, 3e-14)  # measured 1.9e-15
     # The accelerations of the multiplier form satisfy the acceleration constraint.
     err = np.max(np.abs(np.einsum("nij,nj->ni", Phi, sol[:, :12]) + bias))
-    within("dynamics: multiplier form equals reduced model [2]", err, 2e-13)  # measured 1.4e-14
+    within("dynamics: multiplier form equals reduced model [2]", err, 2e-13)  # measured 2.1e-14
 
 
 def test_full_mdot_minus_2c_is_skew(robot, full_states, within):
@@ -373,4 +373,4 @@ def test_full_mdot_minus_2c_is_skew(robot, full_states, within):
     N = Md - 2 * C
     scale = np.linalg.norm(Md, axis=(1, 2)) + 2 * np.linalg.norm(C, axis=(1, 2))
     skew = np.max(np.linalg.norm(N + N.transpose(0, 2, 1), axis=(1, 2)) / scale)
-    within("dynamics: full mdot minus 2c is skew [1]", skew, 5e-9)  # measured 5.1e-10
+    within("dynamics: full mdot minus 2c is skew [1]", skew, 5e-9)  # measured 3.2e-10

@@ -55,5 +55,5 @@ def test_joint_reference_against_ik_and_the_jacobian(robot, within):
     within("joint reference vs J^-1 dx_d (relative)",
            np.max(np.abs(ref.dtheta - want[:, 3:6])) / np.max(np.abs(want[:, 3:6])), 2e-14)  # 1.9e-15
     within("joint reference vs J^-1 (ddx_d - Jdot dtheta_d) (relative)",
-           np.max(np.abs(ref.ddtheta - want[:, 6:9])) / np.max(np.abs(want[:, 6:9])), 3e-14)  # 2.2e-15
+           np.max(np.abs(ref.ddtheta - want[:, 6:9])) / np.max(np.abs(want[:, 6:9])), 3e-14)  # 2.8e-15
     assert 0.25 < ref.min_singularity < 0.4

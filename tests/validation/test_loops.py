@@ -37,9 +37,9 @@ T = 0.3  # s, the horizon of the rounding-level comparisons
 MODEL = Params.paper().scaled(1.3)
 
 LOOPS = {"ctc": CTC(), "smc-arctan": SMC(switching="arctan"), "smc-sgn": SMC(), "nnsmc": NNSMC()}
-#: Rounding-level agreement of the states (rad, rad/s) over T (measured <= 3e-16 rad, 1.9e-13 rad/s).
+#: Rounding-level agreement of the states (rad, rad/s) over T (measured <= 2e-16 rad, 1.9e-13 rad/s).
 STATE_TOL = 1e-13
-#: ... and of the torques, relative to their largest value (measured <= 6e-13: arctan SMC's gain
+#: ... and of the torques, relative to their largest value (measured <= 8e-13: arctan SMC's gain
 #: Ks c 2/pi ~ 380 N m s/rad multiplies the rate's rounding).
 TORQUE_RTOL = 1e-11
 #: NN-SMC: bitwise agreement is asserted up to these times (measured first difference 0.041 s / 0.17 s).
@@ -130,7 +130,7 @@ def test_nnsmc_equal_until_rounding_is_amplified(both, measured):
     measured(f"numpy {mode} loop vs itself from a start one ulp away, NN-SMC, theta over {T} s", e_self, "rad")
     assert e_self > 1e3 * STATE_TOL  # the loop itself amplifies one ulp ...
     assert e_all < 3 * e_self  # ... and the two implementations differ by no more than that
-    bound = {"continuous": 3e-4, "sampled": 7e-8}[mode]  # 10x the measured 3.0e-5 / 6.9e-9 rad
+    bound = {"continuous": 3e-4, "sampled": 7e-8}[mode]  # 20x / 8x the measured 1.5e-5 / 8.8e-9 rad
     assert e_all < bound
 
 
@@ -145,7 +145,7 @@ def test_nnsmc_tracking_statistics_agree(both, robot, measured):
     spread = max(abs(rms(p.theta) / rms(r.theta) - 1) for p in perturbed)
     measured(f"compiled vs numpy {mode} loop, NN-SMC, RMS joint error over {T} s (relative)", d)
     measured(f"numpy {mode} loop vs itself one ulp away, NN-SMC, RMS joint error over {T} s (relative)", spread)
-    # continuous: the chattering makes a 0.3 s RMS a noisy statistic (measured 6.5 %, the one-ulp spread 3.8 %)
+    # continuous: the chattering makes a 0.3 s RMS a noisy statistic (measured 3.0 %, the one-ulp spread 6.3 %)
     assert d < {"continuous": 0.15, "sampled": 1e-6}[mode]
 
 

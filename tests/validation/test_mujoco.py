@@ -26,7 +26,7 @@ from tests.reference.ivp import solve_ivp_bounded
 MAX_EVALUATIONS = 10_000
 
 #: Relative agreement of the projected MuJoCo statics with the reduced model (measured: M and g 2e-15,
-#: the Coriolis vector 1.6e-14, the platform rows of R_mj 1e-14).
+#: the Coriolis vector 2.1e-14, the platform rows of R_mj 1e-14).
 STATIC_RTOL = 2e-13
 #: Other physically valid robots (I1 >= m1 L1^2 / 4 so the arm has a centre-of-mass inertia).
 OTHER_PARAMS = [
@@ -88,7 +88,7 @@ def test_configuration_sits_on_the_loop_closure_manifold(robot, mj, reachable, r
         d = mj.data
         assert d.nefc == 9 and d.ne == 9
         record("MuJoCo: loop-closure residual of the configuration", np.max(np.abs(d.efc_pos)), "m")
-        assert np.max(np.abs(d.efc_pos)) < 5e-15  # |P_i - E_i| = L2 in MuJoCo's own kinematics; measured 3.7e-16
+        assert np.max(np.abs(d.efc_pos)) < 5e-15  # |P_i - E_i| = L2 in MuJoCo's own kinematics; measured 3.3e-16
         x = robot.fk(theta)
         assert np.allclose(d.xpos[mj.platform], x, rtol=0, atol=1e-15)
         for i, a in enumerate((0.0, 2 * np.pi / 3, 4 * np.pi / 3)):
@@ -258,7 +258,7 @@ def test_axial_inertia_does_not_change_the_motion(robot):
                       lambda t: np.zeros(3), T, dt)[1] for a in (1e-12, 1e-6)]
     assert np.ptp(runs[0], axis=0).max() > 0.5
     record("MuJoCo: free fall with axial inertia 1e-6 vs 1e-12", np.max(np.abs(runs[1] - runs[0])), "rad")
-    assert np.max(np.abs(runs[1] - runs[0])) < 1e-12  # measured 1e-13
+    assert np.max(np.abs(runs[1] - runs[0])) < 1e-12  # measured 8e-14
 
 
 def test_static_comparison_detects_a_small_inertia_error(robot, reachable, rng):

@@ -130,4 +130,4 @@ def test_multipliers_are_the_rod_forces(robot):
     platform_force = lam.reshape(3, 3).sum(axis=0)
     record("multiplier form at static equilibrium: platform force - weight",
            np.max(np.abs(platform_force - [0.0, 0.0, -p.mP * p.g])), "N")
-    assert np.allclose(platform_force, [0.0, 0.0, -p.mP * p.g], rtol=0, atol=3e-14)  # measured 3.3e-15
+    assert np.allclose(platform_force, [0.0, 0.0, -p.mP * p.g], rtol=0, atol=3e-14)  # measured 2.7e-15

@@ -75,7 +75,7 @@ def test_sampled_torques_give_the_sampled_accelerations_by_forward_dynamics(meth
     _, _, th, dth, ddth, u = _samples(plan)
     fd = plan.cycle.robot.forward_dynamics(th, dth, u)
     within(f"plan {method}: forward dynamics of the torques - planned acceleration (relative)",
-           np.max(np.abs(fd - ddth)) / np.max(np.abs(ddth)), 1e-10)  # measured 1e-13
+           np.max(np.abs(fd - ddth)) / np.max(np.abs(ddth)), 1e-12)  # measured 3.7e-16 (1e-13 before)
 
 
 @pytest.mark.parametrize("method", METHODS)

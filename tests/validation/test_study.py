@@ -117,8 +117,8 @@ def ablation(robot):
 def test_the_network_contributes_little_at_the_papers_settings(ablation, measured):
     """With eta = 0 (W stays 0: no network) NN-SMC tracks as well as with learning.
 
-    Measured: RMS 1.053e-4 rad with eta = 1, 1.062e-4 with eta = 0 (+0.9 %); the chattering
-    loop's own spread is ~3 % (eta = 1e-9 gives 1.084e-4), hence the 5 % margin.
+    Measured: RMS 1.09e-4 rad with eta = 1, 1.06e-4 with eta = 0 (-2.4 %); the chattering
+    loop's own spread is ~2 % (eta = 1e-9 gives 1.067e-4), hence the 5 % margin.
     """
     r = ablation["network off"] / ablation["paper"] - 1
     measured("ablation: NN-SMC RMS error with the network off / with it, minus 1", abs(r))
