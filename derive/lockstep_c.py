@@ -65,14 +65,6 @@ static inline vd v_copysign(vd x, vd y) {
   for (int l = 0; l < B; ++l) x[l] = copysign(x[l], y[l]);
   return x;
 }
-static inline vd v_fmax(vd x, vd y) {
-  for (int l = 0; l < B; ++l) x[l] = fmax(x[l], y[l]);
-  return x;
-}
-static inline vd v_fmin(vd x, vd y) {
-  for (int l = 0; l < B; ++l) x[l] = fmin(x[l], y[l]);
-  return x;
-}
 static inline vd v_sign(vd x) { return sel(x < 0, bc(-1.0), sel(x > 0, bc(1.0), x)); }
 
 typedef double v4 __attribute__((vector_size(32)));
@@ -112,6 +104,16 @@ DL_MATH1X(tanh, DL_VM_TANH)
 DL_MATH1(atan, DL_VM_ATAN)
 DL_MATH1X(asin, DL_VM_ASIN)
 DL_MATH2(atan2, DL_VM_ATAN2)
+/* fmax and fmin: glibc's on whole vectors with the exact math (checked by lockstep_xmath_check2),
+ * the libm per lane otherwise. */
+static inline vd v_fmax(vd x, vd y) {
+  if (DELTACTL_XMATH) { DL_XM2(fmax) } else { for (int l = 0; l < B; ++l) x[l] = fmax(x[l], y[l]); }
+  return x;
+}
+static inline vd v_fmin(vd x, vd y) {
+  if (DELTACTL_XMATH) { DL_XM2(fmin) } else { for (int l = 0; l < B; ++l) x[l] = fmin(x[l], y[l]); }
+  return x;
+}
 static inline void v_sincos(vd x, vd *s, vd *c) {
 #if DELTACTL_XMATH
   if (!(DELTACTL_VMATH & (DL_VM_SIN | DL_VM_COS))) {

@@ -1,9 +1,9 @@
 """The exact vector math of ``generated/deltactl_lockstep.c``: glibc's arithmetic, 4 lanes a call.
 
 ``XMATH`` (C text, inside ``derive.lockstep_c.PRELUDE``) holds, under ``DELTACTL_XMATH``, sin,
-cos (and both of one argument), tanh, exp, asin and atan2 on 4-lane vectors with the arithmetic
-of glibc's FMA variants, the setter of glibc's tables and the checks
-(``lockstep_xmath_check``, ``lockstep_xmath_check2``) that
+cos (and both of one argument), tanh, exp, asin, atan2, fmax and fmin on 4-lane vectors with the
+arithmetic of glibc's FMA variants (and its fmax and fmin: the first operand on a tie), the setter
+of glibc's tables and the checks (``lockstep_xmath_check``, ``lockstep_xmath_check2``) that
 :mod:`deltactl.simulation.exact_math` runs against the scalar libm before a build is used.
 """
 
@@ -301,6 +301,10 @@ static inline v4 xm_atan2(v4 y, v4 x) {
 #define DL_XM2(NAME) \
   for (int l = 0; l < B; l += 4) { v4 a, b; memcpy(&a, (double *)&x + l, 32); \
     memcpy(&b, (double *)&y + l, 32); a = xm_##NAME(a, b); memcpy((double *)&x + l, &a, 32); }
+/* glibc's fmax and fmin: the first operand where the second is NaN, else the larger (smaller),
+ * the first on a tie (zeros of either sign). */
+static inline v4 xm_fmax(v4 x, v4 y) { return xsel((x4l)(y != y), x, xsel((x4l)(x >= y), x, y)); }
+static inline v4 xm_fmin(v4 x, v4 y) { return xsel((x4l)(y != y), x, xsel((x4l)(x <= y), x, y)); }
 /* The system libm's tables, before any call: sin and cos (440 doubles), atan (241 x 7), exp
  * (270), asin (96 x 11). */
 void lockstep_xmath_table(const double *tab, const double *atan_tab, const double *exp_data,
@@ -332,17 +336,22 @@ long lockstep_xmath_check(long n, const double *x) {
   }
   return bad;
 }
-/* How many pairs (y, x)[0..n) (n a multiple of 4) give an atan2 other than the scalar libm's. */
+/* How many pairs (y, x)[0..n) (n a multiple of 4) give an atan2, fmax or fmin other than the
+ * scalar libm's. */
 long lockstep_xmath_check2(long n, const double *y, const double *x) {
   long bad = 0;
   for (long i = 0; i + 4 <= n; i += 4) {
-    v4 a, b, r;
+    v4 a, b, r, mx, mn;
     memcpy(&a, y + i, 32);
     memcpy(&b, x + i, 32);
     r = xm_atan2(a, b);
+    mx = xm_fmax(a, b);
+    mn = xm_fmin(a, b);
     for (int l = 0; l < 4; ++l) {
       double w = atan2(y[i + l], x[i + l]);
-      bad += memcmp(&w, &r[l], 8) != 0;
+      double wx = fmax(y[i + l], x[i + l]), wn = fmin(y[i + l], x[i + l]);
+      bad += memcmp(&w, &r[l], 8) != 0 || memcmp(&wx, &mx[l], 8) != 0
+             || memcmp(&wn, &mn[l], 8) != 0;
     }
   }
   return bad;

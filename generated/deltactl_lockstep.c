@@ -53,14 +53,6 @@ static inline vd v_copysign(vd x, vd y) {
   for (int l = 0; l < B; ++l) x[l] = copysign(x[l], y[l]);
   return x;
 }
-static inline vd v_fmax(vd x, vd y) {
-  for (int l = 0; l < B; ++l) x[l] = fmax(x[l], y[l]);
-  return x;
-}
-static inline vd v_fmin(vd x, vd y) {
-  for (int l = 0; l < B; ++l) x[l] = fmin(x[l], y[l]);
-  return x;
-}
 static inline vd v_sign(vd x) { return sel(x < 0, bc(-1.0), sel(x > 0, bc(1.0), x)); }
 
 typedef double v4 __attribute__((vector_size(32)));
@@ -364,6 +356,10 @@ static inline v4 xm_atan2(v4 y, v4 x) {
 #define DL_XM2(NAME) \
   for (int l = 0; l < B; l += 4) { v4 a, b; memcpy(&a, (double *)&x + l, 32); \
     memcpy(&b, (double *)&y + l, 32); a = xm_##NAME(a, b); memcpy((double *)&x + l, &a, 32); }
+/* glibc's fmax and fmin: the first operand where the second is NaN, else the larger (smaller),
+ * the first on a tie (zeros of either sign). */
+static inline v4 xm_fmax(v4 x, v4 y) { return xsel((x4l)(y != y), x, xsel((x4l)(x >= y), x, y)); }
+static inline v4 xm_fmin(v4 x, v4 y) { return xsel((x4l)(y != y), x, xsel((x4l)(x <= y), x, y)); }
 /* The system libm's tables, before any call: sin and cos (440 doubles), atan (241 x 7), exp
  * (270), asin (96 x 11). */
 void lockstep_xmath_table(const double *tab, const double *atan_tab, const double *exp_data,
@@ -395,17 +391,22 @@ long lockstep_xmath_check(long n, const double *x) {
   }
   return bad;
 }
-/* How many pairs (y, x)[0..n) (n a multiple of 4) give an atan2 other than the scalar libm's. */
+/* How many pairs (y, x)[0..n) (n a multiple of 4) give an atan2, fmax or fmin other than the
+ * scalar libm's. */
 long lockstep_xmath_check2(long n, const double *y, const double *x) {
   long bad = 0;
   for (long i = 0; i + 4 <= n; i += 4) {
-    v4 a, b, r;
+    v4 a, b, r, mx, mn;
     memcpy(&a, y + i, 32);
     memcpy(&b, x + i, 32);
     r = xm_atan2(a, b);
+    mx = xm_fmax(a, b);
+    mn = xm_fmin(a, b);
     for (int l = 0; l < 4; ++l) {
       double w = atan2(y[i + l], x[i + l]);
-      bad += memcmp(&w, &r[l], 8) != 0;
+      double wx = fmax(y[i + l], x[i + l]), wn = fmin(y[i + l], x[i + l]);
+      bad += memcmp(&w, &r[l], 8) != 0 || memcmp(&wx, &mx[l], 8) != 0
+             || memcmp(&wn, &mn[l], 8) != 0;
     }
   }
   return bad;
@@ -440,6 +441,16 @@ DL_MATH1X(tanh, DL_VM_TANH)
 DL_MATH1(atan, DL_VM_ATAN)
 DL_MATH1X(asin, DL_VM_ASIN)
 DL_MATH2(atan2, DL_VM_ATAN2)
+/* fmax and fmin: glibc's on whole vectors with the exact math (checked by lockstep_xmath_check2),
+ * the libm per lane otherwise. */
+static inline vd v_fmax(vd x, vd y) {
+  if (DELTACTL_XMATH) { DL_XM2(fmax) } else { for (int l = 0; l < B; ++l) x[l] = fmax(x[l], y[l]); }
+  return x;
+}
+static inline vd v_fmin(vd x, vd y) {
+  if (DELTACTL_XMATH) { DL_XM2(fmin) } else { for (int l = 0; l < B; ++l) x[l] = fmin(x[l], y[l]); }
+  return x;
+}
 static inline void v_sincos(vd x, vd *s, vd *c) {
 #if DELTACTL_XMATH
   if (!(DELTACTL_VMATH & (DL_VM_SIN | DL_VM_COS))) {

@@ -257,8 +257,9 @@ def test_exact_vector_math_is_the_scalar_libms_bit_for_bit():
     __ieee754_atan2_fma arithmetic, four lanes a call) against the scalar libm: 2^21 arguments
     over [-3.2, 3.2], 2^20 over [-1, 1], 2^20 over [-40, 40] and up to 2^27, 2^20 log-uniform
     over [2^-60, 2^10], every branch point, the signed zeros, infinities and NaN; 2^21 atan2
-    pairs over every quadrant and branch, the table's row edges and the special pairs.  Not one
-    bit differs (else the build is not used at all)."""
+    pairs over every quadrant and branch, the table's row edges and the special pairs, which
+    also check fmax and fmin (glibc's: the first operand on a tie of zeros of either sign).  Not
+    one bit differs (else the build is not used at all)."""
     import ctypes
     import platform
 
