@@ -73,8 +73,9 @@ class ReducedModel:
         self.R = separation_matrix(G, self.q, self.kin)
         self.dq = ca.mtimes(self.R, dtheta)
         self.Mq = rm.mass_matrix(self.q, self.chart)
-        M = ca.mtimes([self.R.T, self.Mq, self.R])
-        self.M = (M + M.T) / 2  # exact symmetry of the generated entries
+        MR = ca.mtimes(self.Mq, self.R)  # M_theta = R^T M R from its upper triangle: exactly symmetric
+        up = {(i, j): ca.dot(self.R[:, i], MR[:, j]) for i in range(3) for j in range(i, 3)}
+        self.M = ca.blockcat([[up[min(i, j), max(i, j)] for j in range(3)] for i in range(3)])
         self.c = ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR_times(dtheta))
                            + rm.coriolis_vector(self.q, self.dq, self.chart))
         self.g = ca.mtimes(self.R.T, rm.gravity(self.q, self.chart))

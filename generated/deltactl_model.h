@@ -147,19 +147,19 @@
  *   control_smc: 4, 2, 0, 0
  *   control_nnsmc: 4, 2, 0, 0
  *   step_ctc: 8, 2, 0, 0
- *   block_ctc: 18, 4, 0, 590
+ *   block_ctc: 18, 4, 0, 585
  *   step_smc: 8, 2, 0, 0
- *   block_smc: 18, 4, 0, 629
+ *   block_smc: 18, 4, 0, 626
  *   step_nnsmc: 8, 2, 0, 0
- *   block_nnsmc: 18, 4, 0, 678
+ *   block_nnsmc: 18, 4, 0, 675
  *   plant_step: 6, 1, 0, 0
- *   plant_block: 13, 2, 0, 305
+ *   plant_block: 13, 2, 0, 304
  *   control_pd: 4, 2, 0, 0
  *   step_pd: 8, 2, 0, 0
- *   block_pd: 18, 4, 0, 558
+ *   block_pd: 18, 4, 0, 557
  *   control_actc: 4, 2, 0, 0
  *   step_actc: 8, 2, 0, 0
- *   block_actc: 18, 4, 0, 719
+ *   block_actc: 18, 4, 0, 710
  *
  * Source files (compile those that define the functions you call, or all):
  *   deltactl_model_robot.c: 27 functions
@@ -775,7 +775,7 @@ int block_ctc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define block_ctc_SZ_ARG 18
 #define block_ctc_SZ_RES 4
 #define block_ctc_SZ_IW 0
-#define block_ctc_SZ_W 590
+#define block_ctc_SZ_W 585
 int step_smc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int step_smc_checkout(void);
 void step_smc_release(int mem);
@@ -811,7 +811,7 @@ int block_smc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define block_smc_SZ_ARG 18
 #define block_smc_SZ_RES 4
 #define block_smc_SZ_IW 0
-#define block_smc_SZ_W 629
+#define block_smc_SZ_W 626
 int step_nnsmc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int step_nnsmc_checkout(void);
 void step_nnsmc_release(int mem);
@@ -847,7 +847,7 @@ int block_nnsmc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *s
 #define block_nnsmc_SZ_ARG 18
 #define block_nnsmc_SZ_RES 4
 #define block_nnsmc_SZ_IW 0
-#define block_nnsmc_SZ_W 678
+#define block_nnsmc_SZ_W 675
 int plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int plant_step_checkout(void);
 void plant_step_release(int mem);
@@ -883,7 +883,7 @@ int plant_block_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *s
 #define plant_block_SZ_ARG 13
 #define plant_block_SZ_RES 2
 #define plant_block_SZ_IW 0
-#define plant_block_SZ_W 305
+#define plant_block_SZ_W 304
 int control_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int control_pd_checkout(void);
 void control_pd_release(int mem);
@@ -937,7 +937,7 @@ int block_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_i
 #define block_pd_SZ_ARG 18
 #define block_pd_SZ_RES 4
 #define block_pd_SZ_IW 0
-#define block_pd_SZ_W 558
+#define block_pd_SZ_W 557
 int control_actc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int control_actc_checkout(void);
 void control_actc_release(int mem);
@@ -991,7 +991,7 @@ int block_actc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define block_actc_SZ_ARG 18
 #define block_actc_SZ_RES 4
 #define block_actc_SZ_IW 0
-#define block_actc_SZ_W 719
+#define block_actc_SZ_W 710
 int adj1_fk(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int adj1_fk_checkout(void);
 void adj1_fk_release(int mem);

@@ -147,7 +147,7 @@ def test_forward_dynamics_jacobian_against_central_differences(robot, reachable,
                            - robot.forward_dynamics(lo[:, :3], lo[:, 3:6], lo[:, 6:])) / (2 * step)
     err = float(np.max(np.max(np.abs(fd_num - J), axis=(1, 2)) / np.max(np.abs(J), axis=(1, 2))))
     measured("forward_dynamics Jacobian vs central differences (step 1e-5, relative)", err)
-    assert err < 3e-9  # 3.2e-10 measured; truncation ~ step^2 (1.1e-7 at 1e-4), rounding ~ 1/step below 3e-6
+    assert err < 3e-9  # 2.9e-10 measured; truncation ~ step^2 (1.1e-7 at 1e-4), rounding ~ 1/step below 3e-6
 
 
 def test_manifest_records_the_registry_derivatives(robot, symbolic):

@@ -166,7 +166,7 @@ def test_mdot_minus_2c_is_skew(robot, states, within):
     N = Md - 2 * C
     scale = np.linalg.norm(Md, axis=(1, 2)) + 2 * np.linalg.norm(C, axis=(1, 2))
     skew = np.max(np.linalg.norm(N + N.transpose(0, 2, 1), axis=(1, 2)) / scale)
-    within("dynamics: mdot minus 2c is skew [1]", skew, 1.5e-8)  # measured 5.8e-10
+    within("dynamics: mdot minus 2c is skew [1]", skew, 1.5e-8)  # measured 5.9e-10
     # Not trivially skew: the symmetric part of C alone is far from zero.
     assert np.min(np.linalg.norm(C + C.transpose(0, 2, 1), axis=(1, 2)) / scale) > 1e-3
 
@@ -215,10 +215,10 @@ def test_forward_dynamics_by_lagrange_from_energy(robot, damped, states, measure
         dd = np.linalg.solve(M, rhs[..., None])[..., 0]
         err = rel_err(r.forward_dynamics(theta, dtheta, u), dd)
         measured("forward_dynamics vs Lagrange's equations from energy by FD (relative)", err)
-        within("dynamics: forward dynamics by lagrange from energy [1]", err, 1e-9)  # measured 1.3e-10
+        within("dynamics: forward dynamics by lagrange from energy [1]", err, 1e-9)  # measured 1.1e-10
         # The Coriolis vector is Mdot dtheta - dT/dtheta (Christoffel form).
         err = rel_err(r.coriolis_vector(theta, dtheta), np.einsum("nij,nj->ni", Md, dtheta) - dT)
-        within("dynamics: forward dynamics by lagrange from energy [2]", err, 4e-9)  # measured 5.6e-10
+        within("dynamics: forward dynamics by lagrange from energy [2]", err, 4e-9)  # measured 4.25e-10
 
 
 def test_damping(robot, damped, states, within):

@@ -112,7 +112,7 @@ def test_adaptive_law_lyapunov_derivative(params, reachable, measured):
     T = _lyapunov_terms(robot, np.random.default_rng(8), reachable)
     err = np.abs(T[:, 0] - T[:, 1]) / (np.abs(T[:, 1]) + 1e-3 * T[:, 2])
     measured("adaptive law: V-dot vs -s'KD s + friction term (relative)", float(err.max()))
-    assert err.max() < 1e-10  # the central difference of M (1e-6 step) sets this; measured ~8e-12
+    assert err.max() < 1e-10  # the central difference of M (1e-6 step) sets this; measured ~9e-12
     assert np.all(T[:, 1] <= 0) and np.all(T[:, 0] <= 1e-9 * T[:, 2])
 
 

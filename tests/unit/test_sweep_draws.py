@@ -88,6 +88,27 @@ def test_cluster_batches_fill_every_lockstep_group():
     assert cluster_batch_size(30, 2) == 4 and cluster_batch_size(1, 2) == 1
 
 
+def test_cluster_batches_shrink_toward_the_end():
+    """Sized anew for what is left, a cluster's batches end at LANES samples (the workers finish
+    together), hand out every sample not done exactly once, and a resumed sweep sizes by what is left."""
+    from functools import partial
+
+    from deltactl.simulation.lockstep import LANES
+    from deltactl.sweep.runner import tail_batch_size
+
+    size = partial(tail_batch_size, slots=2)
+    sizes = [len(b) for b in draws.batches(1000, set(), size)]
+    assert sum(sizes) == 1000 and sizes == sorted(sizes, reverse=True)
+    assert sizes[0] == sweep.DEFAULT_BATCH_SIZE and sizes[-1] == LANES and sizes.count(LANES) >= 4
+    assert len(sizes) <= 40  # a few more than 1000 / 32, not hundreds
+    assert all(s % LANES == 0 for s in sizes)
+    done = set(range(0, 1000, 3))
+    got = list(draws.batches(1000, done, size))
+    assert [i for b in got for i in b] == [i for i in range(1000) if i not in done]
+    assert len(got[0]) == sweep.DEFAULT_BATCH_SIZE and len(got[-1]) <= LANES
+    assert [len(b) for b in draws.batches(5, set(), size)] == [5]
+
+
 def test_draws_do_not_depend_on_batch_size(tmp_path, monkeypatch):
     stub_figure(monkeypatch)
     reference(tmp_path / "ref", samples=5)

@@ -22,7 +22,7 @@ def test_paper_ordering_of_rms_joint_error(study, measured):
     rms = {c: r.metrics["rms_joint_error_rad"] for c, r in study.items()}
     measured("study: CTC / SMC RMS joint error", rms["ctc"] / rms["smc"])
     measured("study: SMC / NN-SMC RMS joint error", rms["smc"] / rms["nnsmc"])
-    # CTC > SMC > NN-SMC (measured 6.6e-2, 3.0e-4, 1.05e-4: ratios 220 and 2.8)
+    # CTC > SMC > NN-SMC (measured 6.6e-2, 3.0e-4, 1.07e-4: ratios 220 and 2.8)
     assert rms["ctc"] > 100 * rms["smc"]
     assert rms["smc"] > 2 * rms["nnsmc"]
 
@@ -117,8 +117,9 @@ def ablation(robot):
 def test_the_network_contributes_little_at_the_papers_settings(ablation, measured):
     """With eta = 0 (W stays 0: no network) NN-SMC tracks as well as with learning.
 
-    Measured: RMS 1.09e-4 rad with eta = 1, 1.06e-4 with eta = 0 (-2.4 %); the chattering
-    loop's own spread is ~2 % (eta = 1e-9 gives 1.067e-4), hence the 5 % margin.
+    Measured: RMS 1.071e-4 rad with eta = 1, 1.064e-4 with eta = 0 (-0.7 %); the chattering
+    loop's own spread is ~2-4 % (eta = 1e-9 gives 1.052e-4; other builds of the model, equal
+    to 1e-16, gave 1.05e-4 to 1.09e-4), hence the 5 % margin.
     """
     r = ablation["network off"] / ablation["paper"] - 1
     measured("ablation: NN-SMC RMS error with the network off / with it, minus 1", abs(r))
@@ -126,7 +127,7 @@ def test_the_network_contributes_little_at_the_papers_settings(ablation, measure
 
 
 def test_the_unit_vector_term_produces_the_result(ablation, measured):
-    """gamma s/|s| off: 32x worse (3.40e-3 rad); both off: 39x (4.12e-3, SMC's model part alone)."""
+    """gamma s/|s| off: 32x worse (3.40e-3 rad); both off: 38x (4.12e-3, SMC's model part alone)."""
     measured("ablation: NN-SMC RMS error, gamma off / paper", ablation["gamma off"] / ablation["paper"])
     assert ablation["gamma off"] > 10 * ablation["paper"]
     assert ablation["both off"] > 10 * ablation["paper"]
