@@ -226,8 +226,9 @@ def batches(samples, done, size):
         Number of samples of the sweep.
     done : container of int
         Samples already in ``samples.csv`` (tested with ``in``).
-    size : int
-        Largest batch (>= 1).
+    size : int or callable
+        Largest batch (>= 1), or ``size(left)``: the next batch's, for ``left`` samples still to
+        hand out (batches that shrink toward the end).
 
     Yields
     ------
@@ -235,13 +236,17 @@ def batches(samples, done, size):
         Ascending indices; only one batch exists at a time, so a sweep of 10^8
         samples costs no more memory than one of 10.
     """
+    left = samples - len(done)
+    cap = size(left) if callable(size) else size
     batch = []
     for i in range(samples):
         if i in done:
             continue
         batch.append(i)
-        if len(batch) == size:
+        if len(batch) == cap:
             yield batch
+            left -= cap
+            cap = size(left) if callable(size) else size
             batch = []
     if batch:
         yield batch

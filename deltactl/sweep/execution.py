@@ -88,9 +88,10 @@ def local_client(workers=None):
     ----------
     workers : int, optional
         Single-threaded worker processes (default one per core).  The cluster has
-        no dashboard (its scheduler's HTTP routes take a free port), logs at
-        ERROR level (stopping a sweep early cancels tasks without printing them)
-        and :data:`MALLOC_MMAP_THRESHOLD` in the workers' environment.
+        no dashboard (its scheduler's HTTP routes take a free port) nor worker
+        profiler, logs at ERROR level (stopping a sweep early cancels tasks
+        without printing them) and :data:`MALLOC_MMAP_THRESHOLD` in the workers'
+        environment.
     """
     import logging
 
@@ -98,7 +99,9 @@ def local_client(workers=None):
     from distributed import Client, LocalCluster
 
     key = "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_"
-    with dask.config.set({key: MALLOC_MMAP_THRESHOLD}):
+    # No statistical profiler in the workers: it samples their threads every 10 ms, CPU the
+    # batches would use, for a dashboard the cluster does not have.
+    with dask.config.set({key: MALLOC_MMAP_THRESHOLD, "distributed.worker.profile.enabled": False}):
         # No dashboard; the scheduler's HTTP routes on a free port (by default they take 8787 and
         # warn when another cluster holds it).
         cluster = LocalCluster(n_workers=workers or cpu_count(), threads_per_worker=1, processes=True,

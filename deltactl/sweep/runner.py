@@ -1,8 +1,11 @@
 """``run_sweep``: check the options and the folder, run the batches still to run, write the summary."""
 
 import contextlib
+import functools
+import importlib
 import math
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -18,7 +21,7 @@ from deltactl.sweep.options import parse_controllers, parse_range, parse_schedul
 from deltactl.sweep.summary import mark_running, summarize, write_summary
 from deltactl.validation import choice, integer, positive
 
-__all__ = ["run_sweep", "DEFAULT_BATCH_SIZE", "cluster_batch_size"]
+__all__ = ["run_sweep", "DEFAULT_BATCH_SIZE", "cluster_batch_size", "tail_batch_size"]
 
 #: Largest number of samples in one batch (each batch runs every controller on each of its samples):
 #: four lockstep groups of 8 lanes, or eight of 4 (deltactl.simulation.lockstep.LANES, EXACT_LANES).
@@ -73,17 +76,43 @@ def _record(opt):
     return config, record
 
 
-def cluster_batch_size(remaining, slots):
-    """Samples per batch on a cluster of ``slots`` worker threads: about four batches a slot.
+def cluster_batch_size(remaining, slots, per_slot=4):
+    """Samples per batch on a cluster of ``slots`` worker threads: about ``per_slot`` batches a slot.
 
     Above :data:`~deltactl.simulation.lockstep.LANES` the size is a multiple of it, so every
     lockstep group of a batch is full (a batch of 25 would run 7 groups of 4 lanes, 28 lanes'
     work); at most :data:`DEFAULT_BATCH_SIZE`.
     """
-    size = max(1, -(-remaining // (4 * slots)))
+    size = max(1, -(-remaining // (per_slot * slots)))
     if size > LANES:
         size -= size % LANES
     return min(DEFAULT_BATCH_SIZE, size)
+
+
+def tail_batch_size(left, slots):
+    """The next batch's size with ``left`` samples still to hand out: about two a slot, at least LANES.
+
+    Sized anew for each batch, the batches shrink toward the end of a sweep (on two workers,
+    1,000 samples go out as 30 of 32, then 24, 16, 16 and six of 8), so the last ones finish
+    together instead of one worker running a whole batch while the other waits.
+    """
+    return max(cluster_batch_size(left, slots, per_slot=2), min(left, LANES))
+
+
+def _then(items, fn):
+    """``items``, then ``fn()`` once they are all handed out."""
+    yield from items
+    fn()
+
+
+def _import_figure_code():
+    """Import what draws ``summary.png`` (matplotlib: about 0.5 s) on a thread of its own.
+
+    Started when the last batch has been handed to the workers: the import then overlaps the
+    last batches, when a core is about to fall idle, instead of following them.
+    """
+    threading.Thread(target=importlib.import_module, args=("deltactl.sweep.figure",), daemon=True,
+                     name="deltactl-figure-import").start()
 
 
 def _results(stack, opt, config, client, done):
@@ -93,8 +122,9 @@ def _results(stack, opt, config, client, done):
         results = execution.serial_batches(config, batches(opt["samples"], done, size))
     else:
         slots = max(1, sum(client.nthreads(callback_timeout=opt["timeouts"].handshake).values()))
-        size = opt["batch_size"] or cluster_batch_size(opt["samples"] - len(done), slots)
-        results = execution.dask_batches(client, config, batches(opt["samples"], done, size), opt["timeouts"])
+        size = opt["batch_size"] or functools.partial(tail_batch_size, slots=slots)
+        handed = _then(batches(opt["samples"], done, size), _import_figure_code)
+        results = execution.dask_batches(client, config, handed, opt["timeouts"])
     stack.callback(results.close)
     return results
 
