@@ -7,7 +7,8 @@ Not a test: it measures and prints.  ``python bench/bench_sweep.py`` runs
    ``deltactl sweep --controllers C`` does it (a new LocalCluster of one worker
    process per core, the model loaded once per worker, batches, samples.csv,
    summary).  With fewer samples the 1,000-run time is extrapolated (fixed
-   costs plus the measured time per run).  Goal: under 3 minutes on 2 cores.
+   costs plus the measured time per run).  Goal: at most 10 s on 2 cores (3 minutes
+   before the lockstep batches).
 2. scaling: ``--scaling-samples`` (default 200) runs on a LocalCluster of 1
    worker, then of 2 workers, each warmed up first (model loaded on every
    worker), measured in the same process.  Goal: 2 workers >= 1.8x 1 worker.
@@ -67,8 +68,9 @@ def main(argv=None):
               f"model load and summary {fixed:.1f} s)")
         t1000 = fixed + 1000 * per_run
         how = "measured" if args.samples == 1000 else f"extrapolated from {args.samples}"
-        verdict = "meets" if t1000 < 180 else "misses"
-        print(f"    1,000 runs: {t1000:.1f} s ({how}); goal < 180 s: {verdict}")
+        verdict = "meets" if t1000 <= 10 else "misses"
+        print(f"    1,000 runs: {t1000:.1f} s ({how}); goal <= 10 s on two cores in lockstep "
+              f"(180 s before it): {verdict}")
         loop = s["controllers"][args.controller]["metrics"]["wall_time_s"]["median"]
         print(f"    median compiled-loop time per run: {loop:.3f} s")
 
@@ -78,7 +80,7 @@ def main(argv=None):
         r2, s2 = _cluster_throughput(2, n, args.controller, args.batch_size)
         verdict = "meets" if r2 / r1 >= 1.8 else "misses"
         print(f"\n[2] {n} runs each, warmed-up LocalCluster: 1 worker {r1:.2f} runs/s, "
-              f"2 workers {r2:.2f} runs/s -> {r2 / r1:.2f}x; goal >= 1.8x: {verdict}")
+              f"2 workers {r2:.2f} runs/s -> {r2 / r1:.3f}x; goal >= 1.8x: {verdict}")
         # The compiled loop's own time per run: it grows when other processes share the cores.
         loop = [s["controllers"][args.controller]["metrics"]["wall_time_s"]["median"] for s in (s1, s2)]
         print(f"    median compiled-loop time per run: {loop[0]:.3f} s (1 worker), "
