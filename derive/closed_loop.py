@@ -88,7 +88,7 @@ def control_law(name, m, z, ref, gains):
     e, de = m.theta - th_d, m.dtheta - dth_d
     if name == "ctc":
         a = ddth_d - G["Kd"] * de - G["Kp"] * e
-        return ca.mtimes(m.M, a) + m.bias(), ca.SX(0, 1)
+        return m.inertial_times(a) + m.friction, ca.SX(0, 1)
     if name == "pd":
         return m.g - G["Kp"] * e - G["Kd"] * de, ca.SX(0, 1)
     if name == "actc":
@@ -97,7 +97,7 @@ def control_law(name, m, z, ref, gains):
     s = de + lam * e
     dth_r = dth_d - lam * e
     ddth_r = ddth_d - lam * de
-    u_eq = ca.mtimes(m.M, ddth_r) + m.coriolis_times(dth_r) + m.friction_at(dth_r) + m.g - G["Kpd"] * s
+    u_eq = m.inertial_times(ddth_r, dth_r) + m.friction_at(dth_r) - G["Kpd"] * s  # with g_theta
     if name == "smc":
         c = G["arctan_c"]
         sw = ca.if_else(c > 0, (2 / ca.pi) * ca.atan(c * s), ca.sign(s))

@@ -76,9 +76,11 @@ class ReducedModel:
         MR = ca.mtimes(self.Mq, self.R)  # M_theta = R^T M R from its upper triangle: exactly symmetric
         up = {(i, j): ca.dot(self.R[:, i], MR[:, j]) for i in range(3) for j in range(i, 3)}
         self.M = ca.blockcat([[up[min(i, j), max(i, j)] for j in range(3)] for i in range(3)])
-        self.c = ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR_times(dtheta))
-                           + rm.coriolis_vector(self.q, self.dq, self.chart))
-        self.g = ca.mtimes(self.R.T, rm.gravity(self.q, self.chart))
+        # The redundant terms (12 each); a sum of them takes R^T once.
+        self._cq = ca.mtimes(self.Mq, self.dR_times(dtheta)) + rm.coriolis_vector(self.q, self.dq, self.chart)
+        self._gq = rm.gravity(self.q, self.chart)
+        self.c = ca.mtimes(self.R.T, self._cq)
+        self.g = ca.mtimes(self.R.T, self._gq)
         self.D = G.P["damping"] * ca.SX.eye(3)
         self.friction = self.friction_at(dtheta)
         self.J = self.R[X, :]
@@ -103,6 +105,22 @@ class ReducedModel:
         return ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR_times(v))
                          + ca.mtimes(self.redundant.coriolis(self.q, self.dq, self.chart), ca.mtimes(self.R, v)))
 
+    def inertial_times(self, a, v=None):
+        """``M_theta a + C_theta v + g_theta`` (N m; ``a`` rad/s^2, ``v`` rad/s), ``M_theta`` unformed.
+
+        ``R^T (M (R a + dR/dt v) + C(q, dq) R v + g(q))``, one ``R^T`` for the sum; ``v`` None
+        is ``dtheta``, with ``C(q, dq) dq`` as :attr:`c` takes it.  A law that needs ``M_theta``
+        only times a vector (CTC's ``M a``, the sliding modes' ``M ddtheta_r``) skips the
+        matrix's six dot products.
+        """
+        Ra = ca.mtimes(self.R, a)
+        if v is None:
+            inner = ca.mtimes(self.Mq, Ra) + self._cq
+        else:
+            C = self.redundant.coriolis(self.q, self.dq, self.chart)
+            inner = ca.mtimes(self.Mq, Ra + self.dR_times(v)) + ca.mtimes(C, ca.mtimes(self.R, v))
+        return ca.mtimes(self.R.T, inner + self._gq)
+
     def coriolis_matrix(self):
         """``C_theta = R^T (M dR/dt + C(q, dq) R)`` (3 x 3, kg m^2/s), Christoffel-consistent."""
         return ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR)
@@ -118,8 +136,8 @@ class ReducedModel:
         return ca.mtimes(self.D, v) + self.coulomb_at(v)
 
     def bias(self):
-        """``C_theta dtheta + friction(dtheta) + g_theta`` (N m)."""
-        return self.c + self.friction + self.g
+        """``C_theta dtheta + friction(dtheta) + g_theta`` (N m), ``R^T`` taken once of the sum."""
+        return ca.mtimes(self.R.T, self._cq + self._gq) + self.friction
 
     def forward_dynamics(self, u):
         """``ddtheta`` of eq. (2) (rad/s^2) for joint torques ``u`` (N m)."""

@@ -88,7 +88,7 @@ MODEL_FUNCTIONS = (
     Entry("forward_dynamics", "ddtheta of eq. (2) for joint torques u (N m)",
           lean(("theta", "dtheta", "u", "p"), ("ddtheta",), lambda s: [s.model.forward_dynamics(s.u)])),
     Entry("inverse_dynamics", "joint torques u (N m) of eq. (2)",
-          lean(_TDD, ("u",), lambda s: [ca.mtimes(s.model.M, s.ddtheta) + s.model.bias()])),
+          lean(_TDD, ("u",), lambda s: [s.model.inertial_times(s.ddtheta) + s.model.friction])),
     Entry("energy", "kinetic and potential energy T, V (J)",
           lean(_TD, ("T", "V"), lambda s: [ca.dot(s.dtheta, ca.mtimes(s.model.M, s.dtheta)) / 2, s.model.V])),
     Entry("singularity_measures",

@@ -147,11 +147,11 @@
  *   control_smc: 4, 2, 0, 0
  *   control_nnsmc: 4, 2, 0, 0
  *   step_ctc: 8, 2, 0, 0
- *   block_ctc: 18, 4, 0, 585
+ *   block_ctc: 18, 4, 0, 565
  *   step_smc: 8, 2, 0, 0
- *   block_smc: 18, 4, 0, 626
+ *   block_smc: 18, 4, 0, 603
  *   step_nnsmc: 8, 2, 0, 0
- *   block_nnsmc: 18, 4, 0, 675
+ *   block_nnsmc: 18, 4, 0, 648
  *   plant_step: 6, 1, 0, 0
  *   plant_block: 13, 2, 0, 304
  *   control_pd: 4, 2, 0, 0
@@ -775,7 +775,7 @@ int block_ctc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define block_ctc_SZ_ARG 18
 #define block_ctc_SZ_RES 4
 #define block_ctc_SZ_IW 0
-#define block_ctc_SZ_W 585
+#define block_ctc_SZ_W 565
 int step_smc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int step_smc_checkout(void);
 void step_smc_release(int mem);
@@ -811,7 +811,7 @@ int block_smc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define block_smc_SZ_ARG 18
 #define block_smc_SZ_RES 4
 #define block_smc_SZ_IW 0
-#define block_smc_SZ_W 626
+#define block_smc_SZ_W 603
 int step_nnsmc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int step_nnsmc_checkout(void);
 void step_nnsmc_release(int mem);
@@ -847,7 +847,7 @@ int block_nnsmc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *s
 #define block_nnsmc_SZ_ARG 18
 #define block_nnsmc_SZ_RES 4
 #define block_nnsmc_SZ_IW 0
-#define block_nnsmc_SZ_W 675
+#define block_nnsmc_SZ_W 648
 int plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int plant_step_checkout(void);
 void plant_step_release(int mem);

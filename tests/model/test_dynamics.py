@@ -191,11 +191,11 @@ def test_inverse_of_forward_dynamics(robot, damped, states, within):
     for r in (robot, damped):
         dd = r.forward_dynamics(theta, dtheta, u)
         err = rel_err(r.inverse_dynamics(theta, dtheta, dd), u)
-        within("dynamics: inverse of forward dynamics [1]", err, 5e-15)  # measured 3.5e-16
+        within("dynamics: inverse of forward dynamics [1]", err, 5e-15)  # measured 4.0e-16
         # and inverse dynamics is M ddtheta + C dtheta + D dtheta + g.
         want = (np.einsum("nij,nj->ni", r.mass_matrix(theta), dd) + r.coriolis_vector(theta, dtheta)
                 + np.einsum("nij,nj->ni", r.damping(theta, dtheta), dtheta) + r.gravity(theta))
-        within("dynamics: inverse of forward dynamics [2]", rel_err(want, u), 5e-15)  # measured 4.0e-16
+        within("dynamics: inverse of forward dynamics [2]", rel_err(want, u), 5e-15)  # measured 4.6e-16
 
 
 def test_forward_dynamics_by_lagrange_from_energy(robot, damped, states, measured, within):
@@ -232,7 +232,7 @@ def test_damping(robot, damped, states, within):
     assert rel_err(got, robot.forward_dynamics(theta, dtheta, u)) > 1e-3  # and it does change
     dd = robot.forward_dynamics(theta, dtheta, u)
     within("dynamics: damping [2]", rel_err(damped.inverse_dynamics(theta, dtheta, dd),
-                                            robot.inverse_dynamics(theta, dtheta, dd) + 0.7 * dtheta), 2e-15)  # 1.2e-16
+                                            robot.inverse_dynamics(theta, dtheta, dd) + 0.7 * dtheta), 2e-15)  # 0
 
 
 def test_free_motion_conserves_energy(robot, rng, reachable, within):

@@ -23,7 +23,7 @@ def test_the_readme_tour_runs_and_its_comments_are_right():
     exec(compile(block, "README.md", "exec"), scope)  # noqa: S102 - our own README
     np.testing.assert_allclose(scope["theta"], [0.2921] * 3, atol=5e-5)
     assert scope["M"].shape == (3, 3) and scope["A"].shape == (6, 6) and scope["B"].shape == (6, 3)
-    assert float(f"{scope['res'].metrics['rms_joint_error_rad']:.3g}") == pytest.approx(1.07e-4, rel=0.01)
+    assert float(f"{scope['res'].metrics['rms_joint_error_rad']:.3g}") == pytest.approx(1.08e-4, rel=0.01)
 
 
 def test_the_readme_optimisation_snippet_builds_its_problem():

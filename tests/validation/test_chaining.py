@@ -32,8 +32,8 @@ def test_compiled_engine_equals_python_engine(robot, controller, mode, measured)
 CVODES_MAX_STEPS = 500
 
 CVODES_CASES = {  # controller, assert (rad), measured (rad)
-    "ctc": (CTC(), 5e-9, 5.5e-10),
-    "smc-arctan": (SMC(switching="arctan"), 3e-9, 2.0e-10),
+    "ctc": (CTC(), 5e-9, 1.0e-9),
+    "smc-arctan": (SMC(switching="arctan"), 3e-9, 2.3e-10),
 }
 
 

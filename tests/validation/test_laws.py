@@ -4,7 +4,7 @@
 ``step_<c>(X, ref, d, p, p_hat, gains, h) -> (X_next, u)`` are compared at random
 states, references, weights and gains, every gain entry drawn distinct (so any two
 gains swapped, in the compiled law or in a controller's gain vector, fail), to 1e-13
-relative (rounding: measured at most 1.1e-15).  The numpy laws use only the model terms of ``Delta(model_params)``.
+relative (rounding: measured at most 4.3e-15).  The numpy laws use only the model terms of ``Delta(model_params)``.
 """
 
 import dataclasses
@@ -17,7 +17,7 @@ from deltactl.contract import GAINS, MODEL_OWN, PARAM_NAMES, STAGES, gain_names,
 from deltactl.control.controllers import CTC, NNSMC, SMC
 from tests.reference import laws
 
-#: Relative agreement required of the compiled laws and steps: rounding (measured 0 to 1.1e-15; any
+#: Relative agreement required of the compiled laws and steps: rounding (measured 0 to 4.3e-15; any
 #: change of a law moves it by 1e-6 or more, see ``test_every_gain_position_is_seen``).
 LAW_RTOL = 1e-13
 N = 40  # random states per check

@@ -130,7 +130,7 @@ def test_nnsmc_equal_until_rounding_is_amplified(both, measured):
     measured(f"numpy {mode} loop vs itself from a start one ulp away, NN-SMC, theta over {T} s", e_self, "rad")
     assert e_self > 1e3 * STATE_TOL  # the loop itself amplifies one ulp ...
     assert e_all < 3 * e_self  # ... and the two implementations differ by no more than that
-    bound = {"continuous": 3e-4, "sampled": 7e-8}[mode]  # 16x / 9x the measured 1.9e-5 / 7.7e-9 rad
+    bound = {"continuous": 3e-4, "sampled": 7e-8}[mode]  # 21x / 9x the measured 1.4e-5 / 7.8e-9 rad
     assert e_all < bound
 
 
@@ -145,7 +145,7 @@ def test_nnsmc_tracking_statistics_agree(both, robot, measured):
     spread = max(abs(rms(p.theta) / rms(r.theta) - 1) for p in perturbed)
     measured(f"compiled vs numpy {mode} loop, NN-SMC, RMS joint error over {T} s (relative)", d)
     measured(f"numpy {mode} loop vs itself one ulp away, NN-SMC, RMS joint error over {T} s (relative)", spread)
-    # continuous: the chattering makes a 0.3 s RMS a noisy statistic (measured 4.4 %, the one-ulp spread 6.2 %)
+    # continuous: the chattering makes a 0.3 s RMS a noisy statistic (measured 5.2 %, the one-ulp spread 2.0 %)
     assert d < {"continuous": 0.15, "sampled": 1e-6}[mode]
 
 

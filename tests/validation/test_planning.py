@@ -55,7 +55,7 @@ def test_the_optimal_leg_replays_on_the_forward_dynamics_by_an_adaptive_integrat
     y_all = np.hstack(ys)
     assert y_all.shape[1] == int(np.sum(keep))
     err = np.max(np.linalg.norm(robot.fk(y_all[:3].T) - x[keep], axis=1))
-    # measured 3.6e-14 m: rounding (the planned angles are cubic between knots)
+    # measured 3.5e-14 m: rounding (the planned angles are cubic between knots)
     within("plan: optimal leg under its torques, DOP853 on forward dynamics, platform deviation",
            err, 5e-13, "m")
 
@@ -75,7 +75,7 @@ def test_sampled_torques_give_the_sampled_accelerations_by_forward_dynamics(meth
     _, _, th, dth, ddth, u = _samples(plan)
     fd = plan.cycle.robot.forward_dynamics(th, dth, u)
     within(f"plan {method}: forward dynamics of the torques - planned acceleration (relative)",
-           np.max(np.abs(fd - ddth)) / np.max(np.abs(ddth)), 1e-12)  # measured 3.7e-16 (1e-13 before)
+           np.max(np.abs(fd - ddth)) / np.max(np.abs(ddth)), 1e-12)  # measured 4.6e-16 (1e-13 before)
 
 
 @pytest.mark.parametrize("method", METHODS)

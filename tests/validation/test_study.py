@@ -117,8 +117,8 @@ def ablation(robot):
 def test_the_network_contributes_little_at_the_papers_settings(ablation, measured):
     """With eta = 0 (W stays 0: no network) NN-SMC tracks as well as with learning.
 
-    Measured: RMS 1.071e-4 rad with eta = 1, 1.064e-4 with eta = 0 (-0.7 %); the chattering
-    loop's own spread is ~2-4 % (eta = 1e-9 gives 1.052e-4; other builds of the model, equal
+    Measured: RMS 1.078e-4 rad with eta = 1, 1.061e-4 with eta = 0 (-1.6 %); the chattering
+    loop's own spread is ~2-4 % (eta = 1e-9 gives 1.071e-4; other builds of the model, equal
     to 1e-16, gave 1.05e-4 to 1.09e-4), hence the 5 % margin.
     """
     r = ablation["network off"] / ablation["paper"] - 1
