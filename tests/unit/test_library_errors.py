@@ -188,6 +188,7 @@ def test_corrupted_c_constant_is_caught_by_verification(prebuilt):
     its manifest check (the robot unit alone, 6 s of CPU at -O3)."""
     gen, _, cache = prebuilt
     before = set(cache.glob("*.so"))
+    units = set(cache.glob(f"{UNIT[:-2]}-*.o"))  # the checkout's (and any older build the cache kept)
     old, new = _corrupt_constant(gen / UNIT, "gravity")
     assert old != new
     _rehash(gen)
@@ -198,7 +199,7 @@ def test_corrupted_c_constant_is_caught_by_verification(prebuilt):
     # and everything else still verifies.
     built = list(set(cache.glob("*.so")) - before)
     assert [p.name for p in built] == [_lib_name(gen)]
-    assert len(list(cache.glob(f"{UNIT[:-2]}-*.o"))) == 2  # the checkout's unit and the corrupted one
+    assert len(set(cache.glob(f"{UNIT[:-2]}-*.o")) - units) == 1  # the corrupted unit, compiled
     digest = (cache / (built[0].name + ".sha256")).read_text().strip()
     assert digest == hashlib.sha256(built[0].read_bytes()).hexdigest()
     lib = Library(generated_dir=gen, derive_dir=None, verify=False)
