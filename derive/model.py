@@ -100,10 +100,13 @@ class ReducedModel:
         """``dJ/dt`` along the motion (3 x 3, m/rad/s)."""
         return self.dR[X, :]
 
+    def _christoffel_times(self, v):
+        """``C(q, dq) R v`` (12): the redundant Christoffel matrix on the joint rates ``v``."""
+        return ca.mtimes(self.redundant.coriolis(self.q, self.dq, self.chart), ca.mtimes(self.R, v))
+
     def coriolis_times(self, v):
         """``C_theta(theta, dtheta) v`` (N m for ``v`` in rad/s) without forming the matrix."""
-        return ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR_times(v))
-                         + ca.mtimes(self.redundant.coriolis(self.q, self.dq, self.chart), ca.mtimes(self.R, v)))
+        return ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR_times(v)) + self._christoffel_times(v))
 
     def inertial_times(self, a, v=None):
         """``M_theta a + C_theta v + g_theta`` (N m; ``a`` rad/s^2, ``v`` rad/s), ``M_theta`` unformed.
@@ -117,8 +120,7 @@ class ReducedModel:
         if v is None:
             inner = ca.mtimes(self.Mq, Ra) + self._cq
         else:
-            C = self.redundant.coriolis(self.q, self.dq, self.chart)
-            inner = ca.mtimes(self.Mq, Ra + self.dR_times(v)) + ca.mtimes(C, ca.mtimes(self.R, v))
+            inner = ca.mtimes(self.Mq, Ra + self.dR_times(v)) + self._christoffel_times(v)
         return ca.mtimes(self.R.T, inner + self._gq)
 
     def coriolis_matrix(self):

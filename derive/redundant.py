@@ -56,6 +56,10 @@ class RedundantModel:
         """The chart vector of ``q``: per leg ``cos, sin`` of ``theta_i, psi_i1, psi_i2`` (18)."""
         return ca.vertcat(*[v for c in self.geometry.angle_charts(q) for v in c])
 
+    def _chart_at(self, q, chart):
+        """``chart`` if given (the chart vector of ``q`` computed another way), else :meth:`chart` of ``q``."""
+        return self.chart(q) if chart is None else chart
+
     @staticmethod
     def chart_of(charts):
         """The chart vector (18) of per-leg chart values (:meth:`derive.kinematics.Geometry.rod_charts`)."""
@@ -71,23 +75,23 @@ class RedundantModel:
         ``chart``, if given, is :meth:`chart` of ``q`` computed another way (the reduced model
         reads it off the rods); the angles in ``q`` are then not used.
         """
-        return self._M(self.chart(q) if chart is None else chart, self.p)
+        return self._M(self._chart_at(q, chart), self.p)
 
     def coriolis(self, q, dq, chart=None):
         """Christoffel matrix ``C(q, dq)`` (12 x 12), ``dM/dt - 2C`` skew-symmetric."""
-        return self._C(self.chart(q) if chart is None else chart, dq, self.p)
+        return self._C(self._chart_at(q, chart), dq, self.p)
 
     def coriolis_vector(self, q, dq, chart=None):
         """``C(q, dq) dq`` (12; N m for the angles, N for the platform), simplified on its own."""
-        return self._c(self.chart(q) if chart is None else chart, dq, self.p)
+        return self._c(self._chart_at(q, chart), dq, self.p)
 
     def gravity(self, q, chart=None):
         """``g(q) = dV/dq`` (12; N m for the angles, N for the platform)."""
-        return self._g(self.chart(q) if chart is None else chart, self.p)
+        return self._g(self._chart_at(q, chart), self.p)
 
     def potential(self, q, chart=None):
         """``V(q) = -g sum(m z)`` over the bodies (J)."""
-        return self._V(self.chart(q) if chart is None else chart, q[11], self.p)
+        return self._V(self._chart_at(q, chart), q[11], self.p)
 
     # -- the expressions, from the sympy leg model in its chart values ------------
     def _leg_blocks(self, block, charts, dq=None):

@@ -71,7 +71,8 @@ def separation_matrix(geo, q, k=None):
         :func:`leg_kinematics` at ``q``, if already formed.
     """
     P = geo.P
-    k = leg_kinematics(geo, geo.angle_charts(q), [geo.rod_direction(q, i) for i in range(3)]) if k is None else k
+    if k is None:
+        k = leg_kinematics(geo, geo.angle_charts(q), [geo.rod_direction(q, i) for i in range(3)])
     J = k["J"]
     rows = [ca.SX.eye(3)]
     for i in range(3):
