@@ -155,16 +155,16 @@ def run_many(horizon, controller, runs, lanes=None, trajectories=False, vector_m
     kinds = {}
     for i, g in enumerate(group):
         kinds.setdefault(_structure(g), []).append(i)
-    out = [None] * len(group)
+    out, scratch = [None] * len(group), {}  # scratch: the groups' disturbance array
     for idx in kinds.values():
         for start in range(0, len(idx), loop.lanes):
             part = idx[start:start + loop.lanes]
-            for i, res in zip(part, _run_group(horizon, loop, [group[i] for i in part])):
+            for i, res in zip(part, _run_group(horizon, loop, [group[i] for i in part], scratch)):
                 out[i] = res
     return out
 
 
-def _run_group(horizon, loop, group):
+def _run_group(horizon, loop, group, scratch):
     """Advance up to ``loop.lanes`` lanes together over the horizon; their results."""
     B, n, k, h = loop.lanes, len(group), horizon.k_out, horizon.h
     per_lane = [loop.lanes_of([getattr(g.inputs, a) for g in group]) for a in ("p", "p_hat", "gains")]
@@ -178,7 +178,7 @@ def _run_group(horizon, loop, group):
     for chunk in horizon.chunks():
         if not any(g.live for g in group):
             break
-        d = _disturbances(horizon, chunk, group, B)
+        d = _disturbances(horizon, chunk, group, B, scratch)
         X_first = X[:loop.nx].copy()
         t0 = time.perf_counter()
         if sampled is None:
@@ -193,24 +193,23 @@ def _run_group(horizon, loop, group):
     return [_finish(horizon, check, loop, g, X[:, lane], wall / n) for lane, g in enumerate(group)]
 
 
-def _disturbances(horizon, chunk, group, B):
+def _disturbances(horizon, chunk, group, B, scratch):
     """The lanes' disturbances at the chunk's stage times, ``(2 steps + 1, 3, B)`` C-contiguous.
 
-    The paper's disturbance is ``scale [sin 20t, cos 20t, sin 20t]``: its sine and cosine are
-    computed once per chunk (:attr:`Chunk.disturbance_terms`) for every group and lane that
-    scales them (the same products as :meth:`Horizon.disturbance_at`, bit for bit), a callable's
-    per lane; padding repeats lane 0.
+    The paper's disturbance is ``scale [sin 20t, cos 20t, sin 20t]``: its terms are computed
+    once per chunk (:attr:`Chunk.disturbance_stack`) for every group and lane that scales them
+    (the same products as :meth:`Horizon.disturbance_at`, bit for bit), a callable's per lane;
+    padding repeats lane 0.  The array is ``scratch``'s, reused by the batch's groups and chunks
+    (the loop reads it only while it runs).
     """
-    d = np.empty((len(chunk.t), 3, B))
-    scaled = [lane for lane, g in enumerate(group) if g.func is None]
-    if scaled:
-        scales = np.array([group[lane].scale for lane in scaled], float)
-        lanes = slice(0, len(scaled)) if scaled == list(range(len(scaled))) else scaled
-        sin, cos = chunk.disturbance_terms  # the chunk's, shared by every group of a batch
-        for k, term in enumerate((sin, cos, sin)):
-            d[:, k, lanes] = scales * term[:, None]  # (steps, lanes): scale * term, as paper_disturbance
+    shape = (len(chunk.t), 3, B)
+    if scratch.get("d") is None or scratch["d"].shape != shape:
+        scratch["d"] = np.empty(shape)
+    d = scratch["d"]
     for lane, g in enumerate(group):
-        if g.func is not None:
+        if g.func is None:
+            np.multiply(chunk.disturbance_stack, g.scale, out=d[:, :, lane])
+        else:
             d[:, :, lane] = horizon.disturbance_at(chunk, g.func, g.scale).T
     d[:, :, len(group):] = d[:, :, :1]
     return d
@@ -240,24 +239,29 @@ class _SampledGroup:
 
 def _record_chunk(horizon, check, chunk, group, X_first, Xs, us):
     """Each live lane's samples of a chunk, checked and handed to its sink as run_horizon does."""
-    k, h = horizon.k_out, horizon.h
-    starts = np.concatenate([X_first[None, :, :], Xs[:-1]])  # (samples, nx, B)
+    k, h, m = horizon.k_out, horizon.h, chunk.samples
     live = [lane for lane, g in enumerate(group) if g.live]
-    st = np.concatenate([starts[:, :, lane] for lane in live])
-    uu = np.concatenate([us[:, :, lane] for lane in live])
+    st = np.empty((len(live), m, Xs.shape[1]))  # each live lane's states at its samples' starts
+    st[:, 0] = X_first[:, live].T
+    st[:, 1:] = Xs[:-1][:, :, live].transpose(2, 0, 1)
+    st = st.reshape(len(live) * m, -1)
+    uu = us[:, :, live].transpose(2, 0, 1).reshape(len(live) * m, 3)
     finite = np.all(np.isfinite(st), axis=1) & np.all(np.isfinite(uu), axis=1)
     th = np.where(finite[:, None], st[:, :3], 0.0)
     x_all = check.lib.buffered("fk", len(th))(th.T, check.p)[0].T
     bad_all = ~(finite & np.all(np.isfinite(x_all), axis=1))
-    m = chunk.samples
+    idx = np.arange(m)  # what every lane shares: the samples' times and their references
+    t, th_d, x_d = horizon.t0 + (chunk.first + idx) * k * h, chunk.ref_at(2 * k * idx)[0:3].T, chunk.x_samples
     for j, lane in enumerate(live):
         g, sl = group[lane], slice(j * m, (j + 1) * m)
         bad = int(np.argmax(bad_all[sl])) if bad_all[sl].any() else None
         keep = m if bad is None else bad
-        idx, s, u, x = np.arange(keep), st[sl], uu[sl], x_all[sl]
-        g.sink.add(horizon.t0 + (chunk.first + idx) * k * h, s[idx, :3], s[idx, 3:6],
-                   chunk.ref_at(2 * k * idx)[0:3].T, x[idx], chunk.x_samples[idx],
-                   applied(u[idx], g.inputs.limit), u[idx])
+        s, u = st[sl][:keep], uu[sl][:keep]
+        cols = (t[:keep], s[:, :3], s[:, 3:6], th_d[:keep], x_all[sl][:keep], x_d[:keep],
+                applied(u, g.inputs.limit), u)
+        if not isinstance(g.sink, _MetricsSink):  # a kept trajectory holds copies, not the chunk's arrays
+            cols = [np.array(c) for c in cols]
+        g.sink.add(*cols)
         g.kept += keep
         if bad is not None:
             g.live, g.diverged_at = False, horizon.t0 + (chunk.first + bad) * k * h

@@ -97,9 +97,11 @@ class Chunk:
         return self.ref[:, np.asarray(half_steps) // self.stride]
 
     @functools.cached_property
-    def disturbance_terms(self):
-        """``(sin 20t, cos 20t)`` at its stage times, computed once for every run that scales them."""
-        return paper_disturbance_terms(self.t)
+    def disturbance_stack(self):
+        """``[sin 20t, cos 20t, sin 20t]`` at its stage times, ``(2 steps + 1, 3)``: the paper's
+        disturbance at scale 1, computed once for every run that scales it."""
+        sin, cos = paper_disturbance_terms(self.t)
+        return np.stack([sin, cos, sin], -1)
 
 
 class Horizon:

@@ -99,6 +99,22 @@ def test_paper_length_runs_agree(controller):
         np.testing.assert_allclose(lane.final_state[:3], scalar.final_state[:3], rtol=RTOL, atol=0)
 
 
+def test_runs_of_several_chunks_agree():
+    """2.5 s: a whole chunk and a shorter one, whose disturbance array replaces the first's."""
+    hz = Horizon(Delta(P), duration=2.5)
+    assert [c.samples for c in hz.chunks()] == [2000, 500]
+    runs = _runs(5)
+    runs[1] = Run(P, P.scaled(1.2), _late_fling)  # a callable among scaled lanes, diverging at 1 s
+    lean = run_many(hz, "nnsmc", runs)
+    for r, lane in zip(runs, lean):
+        scalar = run_horizon(hz, "nnsmc", r.model_params, r.disturbance, params=r.params)
+        assert lane.complete == scalar.complete and lane.diverged_at == scalar.diverged_at
+        for k, v in scalar.metrics.items():
+            if k != "wall_time_s":
+                assert lane.metrics[k] == pytest.approx(v, rel=1e-14, nan_ok=True), k
+    assert not lean[1].complete and all(res.complete for i, res in enumerate(lean) if i != 1)
+
+
 def test_metrics_only_results_keep_the_metrics(horizon):
     runs = _runs(3)
     full = run_many(horizon, "ctc", runs, trajectories=True)
