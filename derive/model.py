@@ -104,10 +104,6 @@ class ReducedModel:
         """``C(q, dq) R v`` (12): the redundant Christoffel matrix on the joint rates ``v``."""
         return ca.mtimes(self.redundant.coriolis(self.q, self.dq, self.chart), ca.mtimes(self.R, v))
 
-    def coriolis_times(self, v):
-        """``C_theta(theta, dtheta) v`` (N m for ``v`` in rad/s) without forming the matrix."""
-        return ca.mtimes(self.R.T, ca.mtimes(self.Mq, self.dR_times(v)) + self._christoffel_times(v))
-
     def inertial_times(self, a, v=None):
         """``M_theta a + C_theta v + g_theta`` (N m; ``a`` rad/s^2, ``v`` rad/s), ``M_theta`` unformed.
 

@@ -55,7 +55,7 @@ def _torque_function(leg):
     th, dth, v, a = (ca.SX.sym(n, 3) for n in ("theta", "dtheta", "v", "a"))
     p = ca.SX.sym("p", NP)
     m = ReducedModel(th, dth, p)
-    tau = ca.mtimes(m.M, a) + m.coriolis_times(v) + m.g + m.friction_at(v)
+    tau = m.inertial_times(a, v) + m.friction_at(v)  # M_theta a + C_theta v + g_theta, M_theta unformed
     return ca.Function("slotine_li_torque", [th, dth, v, a, p], [tau])
 
 

@@ -159,7 +159,7 @@
  *   block_pd: 18, 4, 0, 557
  *   control_actc: 4, 2, 0, 0
  *   step_actc: 8, 2, 0, 0
- *   block_actc: 18, 4, 0, 710
+ *   block_actc: 18, 4, 0, 700
  *
  * Source files (compile those that define the functions you call, or all):
  *   deltactl_model_robot.c: 27 functions
@@ -991,7 +991,7 @@ int block_actc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define block_actc_SZ_ARG 18
 #define block_actc_SZ_RES 4
 #define block_actc_SZ_IW 0
-#define block_actc_SZ_W 710
+#define block_actc_SZ_W 700
 int adj1_fk(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int adj1_fk_checkout(void);
 void adj1_fk_release(int mem);
