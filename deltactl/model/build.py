@@ -32,8 +32,9 @@ __all__ = ["CFLAGS", "build_library", "cache_dir", "estimate_seconds"]
 CFLAGS = ("-O3", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror")
 _COMPILE = tuple(f for f in CFLAGS if f != "-shared") + ("-c",)
 #: Compile time per 1000 operations on one core (s): gcc -O3 of the runtime units, and the
-#: derivative units (compiled at -O0 by their pragmas); measured on a quiet core, rounded up.
-SECONDS_PER_KOP = {"runtime": 0.45, "derivatives": 0.09}
+#: derivative units (compiled at -O0 by their pragmas); measured on a quiet core (gcc 12: 0.17-0.20
+#: and 0.043-0.045, docs/speed.md), rounded up with room for a slower one.
+SECONDS_PER_KOP = {"runtime": 0.25, "derivatives": 0.06}
 
 
 def compiler():
