@@ -37,7 +37,7 @@ from deltactl.model.build import (
 from deltactl.model.library import _locate
 from deltactl.simulation.exact_math import verify_exact_math
 
-__all__ = ["LANES", "EXACT_LANES", "EXACT_LAWS", "MODES", "LockstepLoop", "lockstep_loop",
+__all__ = ["LANES", "EXACT_LANES", "WIDTHS", "EXACT_LAWS", "MODES", "LockstepLoop", "lockstep_loop",
            "lockstep_flags", "lockstep_covers", "LOCKSTEP_SENSING"]
 
 #: Lanes of a lockstep build whose lanes use the vector math, unless asked otherwise.
@@ -49,6 +49,9 @@ EXACT_LANES = 4
 #: a last-bit difference of libmvec's sin or cos grows to 1e-4 relative in theta within 0.2 s,
 #: so they run the scalar libm in every lane (bitwise the scalar C) unless asked otherwise.
 EXACT_LAWS = ("smc", "nnsmc")
+#: The widths a lockstep build takes: its vectors (GCC's vector extension) hold a power of two
+#: of doubles.
+WIDTHS = (1, 2, 4, 8, 16)
 #: The modes a lockstep build holds, and their ``DELTACTL_MODE`` bit.
 MODES = {"continuous": 1, "sampled": 2}
 _BASE_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-Wall", "-Wextra", "-Werror", "-Wno-psabi",
@@ -112,7 +115,7 @@ def _build(c_file, index, lanes, flags, mode="continuous"):
         if plan is not None and plan.fetch(replay=False):
             commit(tmp, lib)
             return lib
-        about = 15 if mode == "continuous" else 5
+        about = max(2, lanes)  # measured on a quiet core: 1.8 s (B = 2) to 15 s (B = 16), either mode
         print(f"deltactl: compiling the lockstep {CONTROLLER_NAMES[index]} {mode} loop for {lanes} "
               f"lanes (once, about {about} s) into {out_dir}", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
@@ -153,7 +156,7 @@ class LockstepLoop:
     controller : str
         A controller name (:data:`deltactl.contract.CONTROLLER_NAMES`).
     lanes : int
-        Runs advanced together (a multiple of 4 uses the vector math).
+        Runs advanced together, one of :data:`WIDTHS` (a multiple of 4 uses the vector math).
     vector_math : int, optional
         ``DELTACTL_VMATH`` mask (0: scalar libm in every lane, bitwise the scalar C).
     mode : {"continuous", "sampled"}
@@ -167,6 +170,9 @@ class LockstepLoop:
         if mode not in MODES:
             raise InvalidInput(f"no lockstep loop for mode {mode!r}; give one of "
                                f"{', '.join(MODES)}")
+        if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes not in WIDTHS:
+            raise InvalidInput(f"lanes={lanes!r}: a lockstep build's width is one of "
+                               f"{', '.join(map(str, WIDTHS))}")
         gen, _ = _locate()
         section, self.entries = _entries(manifest, controller, mode)
         self.mode, self._manifest = mode, manifest
@@ -367,7 +373,7 @@ def lockstep_loop(library, controller, lanes=None, vector_math=None, mode="conti
         vector_math = 0
     if lanes is None:  # the widths measured fastest on this machine (docs/speed.md)
         lanes = EXACT_LANES if vector_math == 0 else LANES
-    key = (library.c_sha256, controller, int(lanes), vector_math, mode)
+    key = (library.c_sha256, controller, lanes, vector_math, mode)
     if key not in _LOOPS:
-        _LOOPS[key] = LockstepLoop(library.manifest, controller, int(lanes), vector_math, mode)
+        _LOOPS[key] = LockstepLoop(library.manifest, controller, lanes, vector_math, mode)
     return _LOOPS[key]

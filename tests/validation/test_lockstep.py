@@ -134,6 +134,17 @@ def test_simulate_many_groups_and_orders_runs():
     assert [r.options["mismatch"] for r in res] == [1.3, 1.2, 1.1]
 
 
+def test_a_width_other_than_a_power_of_two_is_refused_before_any_compile():
+    with pytest.raises(InvalidInput, match=r"lanes=12: a lockstep build's width is one of 1, 2, 4, 8, 16"):
+        simulate_many("ctc", duration=0.01, mismatch=[1.0, 1.1], lanes=12)
+
+
+def test_two_lanes_are_the_scalar_runs(horizon):
+    runs = _runs(3)
+    for r, lane in zip(runs, run_many(horizon, "nnsmc", runs, lanes=2, trajectories=True)):
+        _assert_same(lane, run_horizon(horizon, "nnsmc", r.model_params, r.disturbance, params=r.params), True)
+
+
 def test_simulate_many_refuses_lists_of_different_lengths():
     with pytest.raises(InvalidInput, match="the per-run lists differ in length"):
         simulate_many("ctc", duration=0.01, mismatch=[1.0, 1.1], disturbance=[1.0])
