@@ -296,7 +296,7 @@ def _finish(horizon, check, loop, g, X, wall):
 
 
 _PER_RUN = ("controller", "duration", "mismatch", "disturbance", "gains", "params", "model_params",
-            "sensing")
+            "sensing", "mode", "control_rate")
 
 
 def _per_run(values):
@@ -319,10 +319,10 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
     """Simulate many runs of :func:`~deltactl.simulation.runner.simulate`, in lockstep batches.
 
     ``controller``, ``duration``, ``mismatch``, ``disturbance``, ``gains``, ``params``,
-    ``model_params`` and ``sensing`` each take one value for every run or a list with one per
-    run (lists of equal length); the other keywords are :func:`simulate`'s, shared.  Runs of one
-    controller and duration run ``lanes`` at a time on the compiled lockstep loop, in either
-    mode; other groups follow.  A run the lockstep loop does not cover (:func:`lockstep_covers`:
+    ``model_params``, ``sensing``, ``mode`` and ``control_rate`` each take one value for every
+    run or a list with one per run (lists of equal length); the other keywords are
+    :func:`simulate`'s, shared.  Runs of one controller, duration and mode (and control rate, in
+    sampled mode) run ``lanes`` at a time on the compiled lockstep loop; other groups follow.  A run the lockstep loop does not cover (:func:`lockstep_covers`:
     a sensing option beyond today's, an output sample longer than a chunk) or given ``options``
     runs on the scalar engine instead, never refused and never changed: its
     ``options["engine"]`` is then ``"compiled"``.
@@ -359,7 +359,7 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
     if tracking is not None:
         options["tracking"] = tracking
     runs = _per_run({k: v for k, v in zip(_PER_RUN, (controller, duration, mismatch, disturbance, gains, params,
-                                                      model_params, sensing))})
+                                                      model_params, sensing, mode, control_rate))})
     for r in runs:
         r["params"] = (robot.params if robot is not None else Params.paper()) if r["params"] is None else r["params"]
         if not isinstance(r["params"], Params):
@@ -369,16 +369,16 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
     robot = Delta(runs[0]["params"]) if robot is None else robot
     horizons, groups = {}, {}
     for i, r in enumerate(runs):
-        dur = float(r["duration"])
-        if dur not in horizons:
-            horizons[dur] = Horizon(robot, duration=dur, trajectory=trajectory, h=h, mode=mode,
-                                    control_rate=control_rate, output_rate=output_rate)
+        key = (float(r["duration"]), r["mode"], r["control_rate"] if r["mode"] == "sampled" else None)
+        if key not in horizons:
+            horizons[key] = Horizon(robot, duration=key[0], trajectory=trajectory, h=h, mode=r["mode"],
+                                    control_rate=r["control_rate"], output_rate=output_rate)
         lockstep = (engine == "lockstep" and not options
-                    and lockstep_covers(horizons[dur], r["sensing"]))
-        groups.setdefault((r["controller"].name, dur, lockstep), []).append(i)
+                    and lockstep_covers(horizons[key], r["sensing"]))
+        groups.setdefault((r["controller"].name, key, lockstep), []).append(i)
     results = [None] * len(runs)
-    for (_, dur, lockstep), idx in groups.items():
-        hz = horizons[dur]
+    for (_, key, lockstep), idx in groups.items():
+        hz = horizons[key]
         if lockstep:
             batch = [Run(*(runs[i][k] for k in ("params", "model_params", "disturbance",
                                                  "controller", "sensing"))) for i in idx]

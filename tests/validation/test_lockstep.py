@@ -15,7 +15,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from deltactl import Delta, Params
+from deltactl import Delta, Params, simulate
 from deltactl.contract import CONTROLLER_NAMES
 from deltactl.control.sensing import Sensing
 from deltactl.errors import InvalidInput
@@ -143,6 +143,19 @@ def test_two_lanes_are_the_scalar_runs(horizon):
     runs = _runs(3)
     for r, lane in zip(runs, run_many(horizon, "nnsmc", runs, lanes=2, trajectories=True)):
         _assert_same(lane, run_horizon(horizon, "nnsmc", r.model_params, r.disturbance, params=r.params), True)
+
+
+def test_simulate_many_groups_runs_of_different_modes():
+    """Per-run modes and control rates: each run is simulate's, bit for bit for NN-SMC."""
+    modes, rates = ["sampled", "continuous", "sampled", "sampled"], [1000.0, 1000.0, 2000.0, 1000.0]
+    res = simulate_many("nnsmc", duration=0.02, mismatch=[1.3, 1.2, 1.1, 1.0], mode=modes,
+                        control_rate=rates, trajectories=True)
+    assert [(r.options["mode"], r.options["control_rate"]) for r in res] == [
+        ("sampled", 1000.0), ("continuous", None), ("sampled", 2000.0), ("sampled", 1000.0)]
+    for r, m, rate, mis in zip(res, modes, rates, [1.3, 1.2, 1.1, 1.0]):
+        one = simulate("nnsmc", duration=0.02, mismatch=mis, mode=m, control_rate=rate)
+        assert r.options["engine"] == "lockstep"
+        assert np.array_equal(r.theta, one.theta) and np.array_equal(r.u, one.u)
 
 
 def test_simulate_many_refuses_lists_of_different_lengths():
