@@ -77,7 +77,7 @@ MUTATIONS = (
     Mutation("e", "CTC's Kp and Kd swapped in the law", "derive/closed_loop.py",
              'a = ddth_d - G["Kd"] * de - G["Kp"] * e', 'a = ddth_d - G["Kp"] * de - G["Kd"] * e', (LAWS,)),
     Mutation("f", "RBF width not squared in sigma", "derive/closed_loop.py",
-             '/ G["rbf_width"] ** 2)', '/ G["rbf_width"])', (LAWS,)),
+             'reciprocal(G["rbf_width"] ** 2))', 'reciprocal(G["rbf_width"]))', (LAWS,)),
     Mutation("g", "the closed-loop plant ignores the disturbance d", "derive/closed_loop.py",
              'robot.forward_dynamics(saturate(u, limit) + d[:, k])', 'robot.forward_dynamics(saturate(u, limit))',
              (LAWS, LOOPS)),
