@@ -45,6 +45,7 @@ PLAN_JOINTS += "test_every_joints_torque_limits_the_time_scaling"
 REPORT_TABLES = "tests/e2e/test_report_tables.py"
 METRICS = "tests/unit/test_metrics_by_hand.py"
 SAT = f"{LOOPS}::test_the_disturbance_acts_beyond_the_drive_limit"
+LOCKSTEP = "tests/validation/test_lockstep.py"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,6 +172,14 @@ MUTATIONS = (
              'lines.append(f"| {name} | {text} | {s:.3g} | {v:.6g} | {rel} | {unit} |")',
              ("tests/unit/test_identification_cli.py::"
               "test_identified_md_tables_are_identified_json_under_their_headings",)),
+    Mutation("ae", "every lockstep lane's paper disturbance scaled as lane 0's", "deltactl/simulation/batch.py",
+             "np.multiply(chunk.disturbance_stack, g.scale, out=d[:, :, lane])",
+             "np.multiply(chunk.disturbance_stack, group[0].scale, out=d[:, :, lane])", (LOCKSTEP,)),
+    Mutation("af", "a lockstep lane's metrics without each chunk's last sample", "deltactl/simulation/batch.py",
+             "keep = m if bad is None else bad", "keep = m - 1 if bad is None else bad", (LOCKSTEP,)),
+    Mutation("ag", "the continuous lockstep loop never freezes a lane whose state turned non-finite",
+             "derive/lockstep_c.py", "if (!ok && diverged[l] < 0) diverged[l] = j;\n    }}\n    for (int i = 0; i < {nx}",
+             "(void)ok;\n    }}\n    for (int i = 0; i < {nx}", (LOCKSTEP,)),
 )
 
 
