@@ -180,6 +180,9 @@ MUTATIONS = (
     Mutation("ag", "the continuous lockstep loop never freezes a lane whose state turned non-finite",
              "derive/lockstep_c.py", "if (!ok && diverged[l] < 0) diverged[l] = j;\n    }}\n    for (int i = 0; i < {nx}",
              "(void)ok;\n    }}\n    for (int i = 0; i < {nx}", (LOCKSTEP,)),
+    Mutation("ah", "the sampled lockstep loop never freezes a lane whose state turned non-finite",
+             "derive/lockstep_c.py", "if (!ok && diverged[l] < 0) diverged[l] = j;\n    }}\n    if (j % k_out",
+             "(void)ok;\n    }}\n    if (j % k_out", (LOCKSTEP,)),
 )
 
 

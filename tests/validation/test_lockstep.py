@@ -101,32 +101,40 @@ def test_paper_length_runs_agree(controller):
         np.testing.assert_allclose(lane.final_state[:3], scalar.final_state[:3], rtol=RTOL, atol=0)
 
 
-def test_the_loop_freezes_a_lane_whose_state_turns_non_finite():
+@pytest.mark.parametrize("mode", ["continuous", "sampled"])
+def test_the_loop_freezes_a_lane_whose_state_turns_non_finite(mode):
     """The C loop itself: a NaN disturbance on lane 1 from stage time 74 turns its state NaN at
-    step 36; the loop records that step, keeps the lane's last finite state, writes NaN for its
-    later samples, and leaves the other lanes' bits as they are without it."""
-    hz = Horizon(Delta(P), duration=0.01)  # 100 steps: 10 samples of 10
+    step 36; the loop records that step, keeps the lane's last finite state (the sampled loop:
+    its state at the call's start), writes NaN for its later samples, and leaves the other
+    lanes' bits as they are without it."""
+    hz = Horizon(Delta(P), duration=0.01, mode=mode)  # 100 steps: 10 samples of 10
     ctrl = make_controller("ctc")
     group = [batch._lane(hz, ctrl, Run(P, P.scaled(1.3 - 0.1 * i), 1.0), False) for i in range(4)]
-    loop = lockstep_loop(hz.robot.library, "ctc", lanes=4, vector_math=0)
+    loop = lockstep_loop(hz.robot.library, "ctc", lanes=4, vector_math=0, mode=mode)
     chunk = next(iter(hz.chunks()))
 
     def advance(poison):
         per_lane = [loop.lanes_of([getattr(g.inputs, a) for g in group]) for a in ("p", "p_hat", "gains")]
         limit = loop.lanes_of([[g.inputs.limit] for g in group])[0].copy()
         X, diverged = loop.lanes_of([g.X0 for g in group]), np.full(4, -1, dtype=np.int64)
+        start = X.copy()
         d = batch._disturbances(hz, chunk, group, 4, {}).copy()
         if poison:
             d[74:, :, 1] = np.nan
-        Xs, us = loop.run(chunk.samples, hz.k_out, chunk.ref, d, *per_lane, hz.h, limit, X, diverged)
-        return X, Xs, us, diverged
+        if mode == "continuous":
+            Xs, us = loop.run(chunk.samples, hz.k_out, chunk.ref, d, *per_lane, hz.h, limit, X, diverged)
+        else:
+            Xs, us = batch._SampledGroup(hz, loop, group).run(chunk, d, per_lane, limit, X, diverged)
+        return start, X, Xs, us, diverged
 
-    X, Xs, us, div = advance(True)
-    X0, Xs0, us0, div0 = advance(False)
+    start, X, Xs, us, div = advance(True)
+    _, X0, Xs0, us0, div0 = advance(False)
     assert list(div0) == [-1] * 4 and list(div) == [-1, 36, -1, -1]
     others = [0, 2, 3]
     assert np.array_equal(X[:, others], X0[:, others]) and np.array_equal(Xs[:, :, others], Xs0[:, :, others])
-    assert np.all(np.isfinite(X[:, 1]))  # the state before step 36, kept
+    assert np.all(np.isfinite(X[:, 1]))  # continuous: the state before step 36, kept
+    if mode == "sampled":
+        assert np.array_equal(X[:, 1], start[:, 1])
     assert np.array_equal(Xs[:3, :, 1], Xs0[:3, :, 1]) and np.all(np.isnan(Xs[3:, :, 1]))
     assert np.array_equal(us[:4, :, 1], us0[:4, :, 1]) and np.all(np.isnan(us[4:, :, 1]))
 
