@@ -165,7 +165,10 @@ def run_many(horizon, controller, runs, lanes=None, trajectories=False, vector_m
 
 
 def _run_group(horizon, loop, group, scratch):
-    """Advance up to ``loop.lanes`` lanes together over the horizon; their results."""
+    """Advance up to ``loop.lanes`` lanes together over the horizon; their results.
+
+    ``scratch`` (a dict) holds arrays the batch's groups reuse (:func:`_disturbances`).
+    """
     B, n, k, h = loop.lanes, len(group), horizon.k_out, horizon.h
     per_lane = [loop.lanes_of([getattr(g.inputs, a) for g in group]) for a in ("p", "p_hat", "gains")]
     limit = loop.lanes_of([[g.inputs.limit] for g in group])[0].copy()
@@ -322,10 +325,11 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
     ``model_params``, ``sensing``, ``mode`` and ``control_rate`` each take one value for every
     run or a list with one per run (lists of equal length); the other keywords are
     :func:`simulate`'s, shared.  Runs of one controller, duration and mode (and control rate, in
-    sampled mode) run ``lanes`` at a time on the compiled lockstep loop; other groups follow.  A run the lockstep loop does not cover (:func:`lockstep_covers`:
-    a sensing option beyond today's, an output sample longer than a chunk) or given ``options``
-    runs on the scalar engine instead, never refused and never changed: its
-    ``options["engine"]`` is then ``"compiled"``.
+    sampled mode) run ``lanes`` at a time on the compiled lockstep loop; other groups follow.
+    A run the lockstep loop does not cover (:func:`lockstep_covers`: a sensing option beyond
+    today's, an output sample longer than a chunk) or given ``options`` runs on the scalar
+    engine instead, never refused and never changed: its ``options["engine"]`` is then
+    ``"compiled"``.
 
     Parameters
     ----------
