@@ -131,8 +131,8 @@ def run_many(horizon, controller, runs, lanes=None, trajectories=False, vector_m
         The law; a :class:`Run` may carry its own instance (other gains, same law).
     runs : sequence of Run
     lanes : int, optional
-        Runs per lockstep group (a compile-time width; default 4 where the lanes use the
-        scalar libm, 8 where they use the vector math: :func:`~.lockstep.lockstep_loop`).
+        Runs per lockstep group (a compile-time width, one of :data:`~.lockstep.WIDTHS`; default
+        :data:`~.lockstep.LANES`, 4: :func:`~.lockstep.lockstep_loop`).
     trajectories : bool
         Keep every sample (the arrays of :class:`SimulationResult`); otherwise only the metrics.
     vector_math : int, optional
@@ -336,8 +336,8 @@ def simulate_many(controller="nnsmc", duration=2.0, mismatch=1.3, disturbance=Tr
     engine : {"lockstep", "compiled", "python"}
         The lockstep loop, or :func:`simulate`'s engines run by run.
     lanes : int, optional
-        Runs advanced together by the lockstep loop (a compile-time width; by default 4 where
-        the lanes use the scalar libm, 8 where they use the vector math).
+        Runs advanced together by the lockstep loop (a compile-time width, one of 1, 2, 4, 8,
+        16; by default 4, the fastest on AVX2).
     trajectories : bool
         Keep every output sample in the results (otherwise their arrays are empty and only
         ``metrics``, ``complete``, ``diverged_at`` and ``final_state`` are filled).

@@ -40,11 +40,15 @@ from deltactl.simulation.exact_math import verify_exact_math
 __all__ = ["LANES", "EXACT_LANES", "WIDTHS", "EXACT_LAWS", "MODES", "LockstepLoop", "lockstep_loop",
            "lockstep_flags", "lockstep_covers", "LOCKSTEP_SENSING"]
 
-#: Lanes of a lockstep build whose lanes use the vector math, unless asked otherwise.
-LANES = 8
-#: Lanes of a build whose lanes use the scalar libm: its calls go lane by lane whatever the width,
-#: and 8 lanes keep two registers per value live (more spills): 5-10 % slower than 4 on AVX2.
-EXACT_LANES = 4
+#: Lanes of a lockstep build unless asked otherwise: four doubles, one 256-bit AVX2 register (the
+#: builds never use AVX-512).  Wider builds keep two or four registers per value live and spill
+#: more: B = 4 takes 14-36 % less time than B = 8 for the libmvec laws (CTC, PD, adaptive CTC)
+#: and 19 % less for NN-SMC's exact lanes, every lane's bits the same at either width
+#: (docs/speed.md).
+LANES = 4
+#: The width of a build whose lanes use the scalar libm: :data:`LANES` (it was kept apart while the
+#: vector math's builds defaulted to 8).
+EXACT_LANES = LANES
 #: The laws whose trajectories amplify a rounding difference (their switching on ``s`` chatters):
 #: a last-bit difference of libmvec's sin or cos grows to 1e-4 relative in theta within 0.2 s,
 #: so they run the scalar libm in every lane (bitwise the scalar C) unless asked otherwise.
@@ -362,8 +366,7 @@ _LOOPS = {}
 def lockstep_loop(library, controller, lanes=None, vector_math=None, mode="continuous"):
     """The process-wide :class:`LockstepLoop` of ``controller`` in ``mode`` for ``library``'s code.
 
-    ``lanes`` None is :data:`EXACT_LANES` for a build without the vector math, :data:`LANES`
-    otherwise.  ``vector_math`` None is libmvec for every law but :data:`EXACT_LAWS` in
+    ``lanes`` None is :data:`LANES`.  ``vector_math`` None is libmvec for every law but :data:`EXACT_LAWS` in
     continuous mode, and the scalar libm in every lane otherwise: in sampled mode the encoder's
     rounding turns a last-bit difference into a whole count, and PD's lanes with libmvec drift
     to 1.6e-10 relative in theta over 2 s even without an encoder, so every law's lanes there
@@ -371,8 +374,8 @@ def lockstep_loop(library, controller, lanes=None, vector_math=None, mode="conti
     """
     if vector_math is None and (controller in EXACT_LAWS or mode != "continuous"):
         vector_math = 0
-    if lanes is None:  # the widths measured fastest on this machine (docs/speed.md)
-        lanes = EXACT_LANES if vector_math == 0 else LANES
+    if lanes is None:  # the width measured fastest on this machine (docs/speed.md)
+        lanes = LANES
     key = (library.c_sha256, controller, lanes, vector_math, mode)
     if key not in _LOOPS:
         _LOOPS[key] = LockstepLoop(library.manifest, controller, lanes, vector_math, mode)

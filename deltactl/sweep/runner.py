@@ -24,7 +24,7 @@ from deltactl.validation import choice, integer, positive
 __all__ = ["run_sweep", "DEFAULT_BATCH_SIZE", "cluster_batch_size", "tail_batch_size"]
 
 #: Largest number of samples in one batch (each batch runs every controller on each of its samples):
-#: four lockstep groups of 8 lanes, or eight of 4 (deltactl.simulation.lockstep.LANES, EXACT_LANES).
+#: eight lockstep groups of deltactl.simulation.lockstep.LANES = 4 lanes.
 DEFAULT_BATCH_SIZE = 32
 _DRAWS = ("numpy.random.default_rng([seed, sample]): uniform factors of m1, m2, mP, I1, I2, "
           "then the disturbance scale, the payload (kg), the Coulomb friction (N m), the rotor inertia "
@@ -93,7 +93,7 @@ def tail_batch_size(left, slots):
     """The next batch's size with ``left`` samples still to hand out: about two a slot, at least LANES.
 
     Sized anew for each batch, the batches shrink toward the end of a sweep (on two workers,
-    1,000 samples go out as 30 of 32, then 24, 16, 16 and six of 8), so the last ones finish
+    1,000 samples go out as 28 of 32, then 24, 20, 12, 12, 8 and seven of 4), so the last ones finish
     together instead of one worker running a whole batch while the other waits.
     """
     return max(cluster_batch_size(left, slots, per_slot=2), min(left, LANES))

@@ -106,7 +106,7 @@ def test_cluster_batches_shrink_toward_the_end():
     got = list(draws.batches(1000, done, size))
     assert [i for b in got for i in b] == [i for i in range(1000) if i not in done]
     assert len(got[0]) == sweep.DEFAULT_BATCH_SIZE and len(got[-1]) <= LANES
-    assert [len(b) for b in draws.batches(5, set(), size)] == [5]
+    assert [len(b) for b in draws.batches(5, set(), size)] == [LANES, 5 - LANES]
 
 
 def test_draws_do_not_depend_on_batch_size(tmp_path, monkeypatch):
