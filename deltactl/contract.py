@@ -18,7 +18,6 @@ __all__ = [
     "regressor_values", "GAINS", "gain_names", "gain_slices", "CONTROLLER_NAMES", "STATE", "state_size", "state_slices",
     "REFERENCE", "REFERENCE_SIZE", "STAGES", "BLOCK_STEPS", "BATCH", "S_EPS",
     "RUN_CSV_COLUMNS", "COMMANDED_CSV_COLUMNS", "METRIC_KEYS", "paper_circle", "paper_disturbance",
-    "paper_disturbance_terms",
     "manifest_contract", "contract_mismatch",
 ]
 
@@ -265,14 +264,9 @@ def paper_circle(t, radius=0.3, frequency=1.0, z0=0.7):
 
 def paper_disturbance(t, scale=1.0):
     """The paper's joint disturbance ``scale * [sin 20t, cos 20t, sin 20t]`` (N m), three components."""
-    s, c = paper_disturbance_terms(t)
-    return [scale * s, scale * c, scale * s]
-
-
-def paper_disturbance_terms(t):
-    """``(sin 20t, cos 20t)``, what :func:`paper_disturbance` scales (a batch computes them once)."""
     cos, sin = _trig(t)
-    return sin(20 * t), cos(20 * t)
+    s, c = sin(20 * t), cos(20 * t)
+    return [scale * s, scale * c, scale * s]
 
 
 def _trig(t):

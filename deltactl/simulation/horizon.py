@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from deltactl.contract import BLOCK_STEPS, paper_disturbance, paper_disturbance_terms
+from deltactl.contract import BLOCK_STEPS, paper_disturbance
 from deltactl.errors import InvalidInput, InvalidType
 from deltactl.model.delta import Delta
 from deltactl.simulation.joint_reference import joint_reference
@@ -99,9 +99,8 @@ class Chunk:
     @functools.cached_property
     def disturbance_stack(self):
         """``[sin 20t, cos 20t, sin 20t]`` at its stage times, ``(2 steps + 1, 3)``: the paper's
-        disturbance at scale 1, computed once for every run that scales it."""
-        sin, cos = paper_disturbance_terms(self.t)
-        return np.stack([sin, cos, sin], -1)
+        disturbance at scale 1 (``1.0 * x`` is ``x``), computed once for every run that scales it."""
+        return np.stack(paper_disturbance(self.t), -1)
 
 
 class Horizon:

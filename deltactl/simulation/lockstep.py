@@ -37,7 +37,7 @@ from deltactl.model.build import (
 from deltactl.model.library import _locate
 from deltactl.simulation.exact_math import verify_exact_math
 
-__all__ = ["LANES", "EXACT_LANES", "WIDTHS", "EXACT_LAWS", "MODES", "LockstepLoop", "lockstep_loop",
+__all__ = ["LANES", "WIDTHS", "EXACT_LAWS", "MODES", "LockstepLoop", "lockstep_loop",
            "lockstep_flags", "lockstep_covers", "LOCKSTEP_SENSING"]
 
 #: Lanes of a lockstep build unless asked otherwise: four doubles, one 256-bit AVX2 register (the
@@ -46,9 +46,6 @@ __all__ = ["LANES", "EXACT_LANES", "WIDTHS", "EXACT_LAWS", "MODES", "LockstepLoo
 #: and 19 % less for NN-SMC's exact lanes, every lane's bits the same at either width
 #: (docs/speed.md).
 LANES = 4
-#: The width of a build whose lanes use the scalar libm: :data:`LANES` (it was kept apart while the
-#: vector math's builds defaulted to 8).
-EXACT_LANES = LANES
 #: The laws whose trajectories amplify a rounding difference (their switching on ``s`` chatters):
 #: a last-bit difference of libmvec's sin or cos grows to 1e-4 relative in theta within 0.2 s,
 #: so they run the scalar libm in every lane (bitwise the scalar C) unless asked otherwise.
@@ -366,8 +363,8 @@ _LOOPS = {}
 def lockstep_loop(library, controller, lanes=None, vector_math=None, mode="continuous"):
     """The process-wide :class:`LockstepLoop` of ``controller`` in ``mode`` for ``library``'s code.
 
-    ``lanes`` None is :data:`LANES`.  ``vector_math`` None is libmvec for every law but :data:`EXACT_LAWS` in
-    continuous mode, and the scalar libm in every lane otherwise: in sampled mode the encoder's
+    ``lanes`` None is :data:`LANES`.  ``vector_math`` None is libmvec for every law but
+    :data:`EXACT_LAWS` in continuous mode, and the scalar libm in every lane otherwise: in sampled mode the encoder's
     rounding turns a last-bit difference into a whole count, and PD's lanes with libmvec drift
     to 1.6e-10 relative in theta over 2 s even without an encoder, so every law's lanes there
     are bitwise the scalar engine's.

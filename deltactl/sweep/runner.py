@@ -21,7 +21,7 @@ from deltactl.sweep.options import parse_controllers, parse_range, parse_schedul
 from deltactl.sweep.summary import mark_running, summarize, write_summary
 from deltactl.validation import choice, integer, positive
 
-__all__ = ["run_sweep", "DEFAULT_BATCH_SIZE", "cluster_batch_size", "tail_batch_size"]
+__all__ = ["run_sweep", "DEFAULT_BATCH_SIZE", "tail_batch_size"]
 
 #: Largest number of samples in one batch (each batch runs every controller on each of its samples):
 #: eight lockstep groups of deltactl.simulation.lockstep.LANES = 4 lanes.
@@ -76,27 +76,20 @@ def _record(opt):
     return config, record
 
 
-def cluster_batch_size(remaining, slots, per_slot=4):
-    """Samples per batch on a cluster of ``slots`` worker threads: about ``per_slot`` batches a slot.
+def tail_batch_size(left, slots):
+    """The next batch's size with ``left`` samples still to hand out on ``slots`` worker threads.
 
-    Above :data:`~deltactl.simulation.lockstep.LANES` the size is a multiple of it, so every
+    About two batches a slot, at least :data:`~deltactl.simulation.lockstep.LANES` (or what is
+    left) and at most :data:`DEFAULT_BATCH_SIZE`; above ``LANES`` a multiple of it, so every
     lockstep group of a batch is full (a batch of 25 would run 7 groups of 4 lanes, 28 lanes'
-    work); at most :data:`DEFAULT_BATCH_SIZE`.
+    work).  Sized anew for each batch, the batches shrink toward the end of a sweep (on two
+    workers, 1,000 samples go out as 28 of 32, then 24, 20, 12, 12, 8 and seven of 4), so the
+    last ones finish together instead of one worker running a whole batch while the other waits.
     """
-    size = max(1, -(-remaining // (per_slot * slots)))
+    size = -(-left // (2 * slots))
     if size > LANES:
         size -= size % LANES
-    return min(DEFAULT_BATCH_SIZE, size)
-
-
-def tail_batch_size(left, slots):
-    """The next batch's size with ``left`` samples still to hand out: about two a slot, at least LANES.
-
-    Sized anew for each batch, the batches shrink toward the end of a sweep (on two workers,
-    1,000 samples go out as 28 of 32, then 24, 20, 12, 12, 8 and seven of 4), so the last ones finish
-    together instead of one worker running a whole batch while the other waits.
-    """
-    return max(cluster_batch_size(left, slots, per_slot=2), min(left, LANES))
+    return max(min(DEFAULT_BATCH_SIZE, size), min(left, LANES))
 
 
 def _then(items, fn):

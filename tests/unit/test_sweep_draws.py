@@ -73,19 +73,19 @@ def test_batches_are_handed_out_lazily():
 
 
 def test_cluster_batches_fill_every_lockstep_group():
-    """About four batches a worker thread; above LANES a multiple of it (no part-empty group)."""
-    from deltactl.simulation.lockstep import EXACT_LANES, LANES
-    from deltactl.sweep.runner import cluster_batch_size
+    """About two batches a worker thread, at least LANES; above LANES a multiple of it (no
+    part-empty group)."""
+    from deltactl.simulation.lockstep import LANES
+    from deltactl.sweep.runner import tail_batch_size
 
-    assert LANES % EXACT_LANES == 0
     for remaining in range(1, 2000, 7):
         for slots in (1, 2, 3, 8):
-            size = cluster_batch_size(remaining, slots)
-            assert 1 <= size <= sweep.DEFAULT_BATCH_SIZE
-            assert size % LANES == 0 or size <= LANES
-            assert size <= max(1, -(-remaining // (4 * slots)))  # never fewer than four a thread
-    assert cluster_batch_size(200, 2) == 24 and cluster_batch_size(1000, 2) == 32  # not 25, 32
-    assert cluster_batch_size(30, 2) == 4 and cluster_batch_size(1, 2) == 1
+            size = tail_batch_size(remaining, slots)
+            assert 1 <= size <= min(remaining, sweep.DEFAULT_BATCH_SIZE)
+            assert size % LANES == 0 or size == remaining < LANES
+            assert size <= max(LANES, -(-remaining // (2 * slots)))  # never fewer than two a thread
+    assert tail_batch_size(100, 2) == 24 and tail_batch_size(1000, 2) == 32  # not 25, 32
+    assert tail_batch_size(30, 2) == 8 and tail_batch_size(9, 2) == 4 and tail_batch_size(1, 2) == 1
 
 
 def test_cluster_batches_shrink_toward_the_end():
