@@ -42,9 +42,9 @@ __all__ = ["LANES", "WIDTHS", "EXACT_LAWS", "MODES", "LockstepLoop", "lockstep_l
 
 #: Lanes of a lockstep build unless asked otherwise: four doubles, one 256-bit AVX2 register (the
 #: builds never use AVX-512).  Wider builds keep two or four registers per value live and spill
-#: more: B = 4 takes 14-36 % less time than B = 8 for the libmvec laws (CTC, PD, adaptive CTC)
-#: and 19 % less for NN-SMC's exact lanes, every lane's bits the same at either width
-#: (docs/speed.md).
+#: more: B = 4 takes 11-34 % less time than B = 8 for the libmvec laws (CTC, PD, adaptive CTC)
+#: and 18 % less for NN-SMC's exact lanes, every lane's bits the same at either width
+#: (``bench/lanes_ab.py``, docs/speed.md).
 LANES = 4
 #: The laws whose trajectories amplify a rounding difference (their switching on ``s`` chatters):
 #: a last-bit difference of libmvec's sin or cos grows to 1e-4 relative in theta within 0.2 s,
